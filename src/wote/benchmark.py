@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from wote.benchmark_layout import Layout, Stages
 from wote.config import apply_overrides, load_config, save_config, to_dict
 from wote.evaluate import EvalConfig, evaluate_planner, pdm_closed_reference
 from wote.io import write_json_atomic, write_npz_atomic, write_text_atomic
@@ -84,67 +85,6 @@ def resolve_preset(preset: str | Path) -> Path:
         return path
     repo = Path(__file__).resolve().parents[2] / path
     return repo if repo.exists() else path
-
-
-# ----------------------------------------------------------------------------------- stages
-
-
-class Stages:
-    """Wall time per stage, kept in ``DIR/stages.json`` so a re-run still reports how long the
-    work took (``seconds``) and marks what it skipped (``skipped``)."""
-
-    def __init__(self, path: Path, progress: bool = True):
-        self.path, self.progress = path, progress
-        self.record: dict[str, dict] = json.loads(path.read_text()) if path.exists() else {}
-        self.ran: set[str] = set()
-        self.seen: list[str] = []  # every stage this run went through, in order
-
-    def run(self, name: str, done: Callable[[], bool], fn: Callable[[], Any]) -> bool:
-        """Run ``fn`` unless ``done()``; returns whether it ran."""
-        if name not in self.seen:
-            self.seen.append(name)
-        if name in self.ran:
-            return False
-        if done():
-            self.record.setdefault(name, {"seconds": None})["skipped"] = True
-            return False
-        if self.progress:
-            print(f"[benchmark] {name} ...", flush=True)
-        start = time.perf_counter()
-        fn()
-        seconds = round(time.perf_counter() - start, 2)
-        self.record[name] = {"seconds": seconds, "skipped": False}
-        self.ran.add(name)
-        write_json_atomic(self.path, self.record)
-        if self.progress:
-            print(f"[benchmark] {name} done in {seconds:.1f} s", flush=True)
-        return True
-
-    def as_list(self) -> list[dict]:
-        """The stages this run went through (ran or skipped), in order."""
-        return [{"stage": k, **self.record[k]} for k in self.seen if k in self.record]
-
-
-@dataclass(frozen=True)
-class Layout:
-    """Where every artifact of a benchmark folder lives."""
-
-    root: Path
-
-    def data(self, split: str) -> Path:
-        return self.root / "data" / split
-
-    def anchors(self, n: int, tag: str = "") -> Path:
-        return self.root / "anchors" / f"anchors_{n}{tag}.npz"
-
-    def labels(self, n: int) -> Path:
-        return self.root / f"labels_{n}"
-
-    def train(self, name: str) -> Path:
-        return self.root / "train" / name
-
-    def eval(self, name: str) -> Path:
-        return self.root / "eval" / name
 
 
 class Benchmark:
