@@ -55,11 +55,19 @@ data:
       width_px: 128
   num_sampled: 2  # anchors per sample with simulated future BEV targets
   cache_workers: 2
+loss:
+  # The paper sums the BEV focal loss of the current and the future states with equal weight
+  # (Eq. 6, 10); the authors' code weights the future 0.1 against the current 10, which starves
+  # the world model of supervision at a CPU budget. Here both get the authors' current weight.
+  future_bev_weight: 10.0
 optim:
   optimizer: adam
-  lr: 3.0e-4  # higher than the paper's 1e-4: a tiny model and a few epochs
+  lr: 5.0e-4  # higher than the paper's 1e-4: a tiny model and a few epochs
+  schedule: warmup_cosine  # one warm-up epoch, then cosine to min_lr: a stable last epoch
+  warmup_epochs: 1
+  min_lr: 1.0e-5
 trainer:
-  max_epochs: 5
+  max_epochs: 8
   batch_size: 8
   num_workers: 2
   precision: 32-true

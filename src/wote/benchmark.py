@@ -57,9 +57,9 @@ class BenchmarkConfig:
 
     seed: int = 0
     preset: str = "configs/cpu.yaml"
-    scenes_train: int = 768
+    scenes_train: int = 1024
     scenes_val: int = 96
-    scenes_test: int = 192
+    scenes_test: int = 384
     num_anchors: int = 256
     workers: int = 2
     epochs: int = 0
