@@ -9,7 +9,14 @@ import time
 import pytest
 
 from wote.ablate import AblateConfig, run_ablations
-from wote.benchmark import ROWS, TABLE_COLUMNS, BenchmarkConfig, format_table, run_benchmark
+from wote.benchmark import (
+    COMPARISONS,
+    ROWS,
+    TABLE_COLUMNS,
+    BenchmarkConfig,
+    format_table,
+    run_benchmark,
+)
 from wote.cli import build_parser
 from wote.world.generate import DatasetConfig
 from wote.world.sampling import SamplingConfig
@@ -57,6 +64,11 @@ def test_results_have_every_row_as_fractions(bench_dir):
     for name in ("data/train", "data/test", "anchors/8", "labels/8", "train/wote", "eval/wote",
                  "eval/pdm_closed_reference", "report"):  # fmt: skip
         assert stages[name]["seconds"] is not None and not stages[name]["skipped"]
+    comparisons = json.loads((out / "comparisons.json").read_text())
+    assert [(c["a"], c["b"]) for c in comparisons] == list(COMPARISONS)
+    assert comparisons == results["comparisons"]
+    for c in comparisons:
+        assert c["num_scenes"] == 3 and c["low"] <= c["mean"] <= c["high"]
     for agent in ROWS:  # per-agent CSVs
         assert (out / "eval" / agent / "scores.csv").read_text().count("\n") == 4
     assert "wote" in format_table(on_disk)
@@ -100,6 +112,11 @@ def test_ablate_generalisation_to_unseen_anchors(bench_dir):
     assert t7["rows"][-1]["pdms"] == wote["pdms"]  # the benchmark's own row
     for row in t7["rows"]:
         assert all(0.0 <= row[k] <= 1.0 for k in TABLE_COLUMNS)
+    assert t7["rows"][-1]["vs_wote"] == "-"  # each variant is compared with the WoTE row
+    assert [c["a"] for c in t7["comparisons"]] == [r["agent"] for r in t7["rows"][:-1]]
+    for c, row in zip(t7["comparisons"], t7["rows"]):
+        assert c["b"] == "wote" and c["mean"] == pytest.approx(row["pdms"] - wote["pdms"])
+        assert row["vs_wote"].startswith(f"{100 * c['mean']:+.1f} [")
 
 
 @pytest.mark.slow

@@ -20,6 +20,9 @@ built first where missing); evaluations go to ``DIR/eval/ablate/<variant>``. All
   model; no labels needed at test time; capped at the number of train scenes) with and without
   refinement, and on the N refined proposals (the default).
 
+Every row also gets ``vs_wote``: its paired per-scene PDMS difference to the benchmark's WoTE with a
+95% bootstrap interval, in points (numbers in the table's ``comparisons``; :mod:`wote.compare`).
+
 ``DIR/ablations.json`` holds ``tables`` (name -> title, rows) and ``stages``; it is rewritten after
 every table, so an interrupted run keeps the finished ones.
 """
@@ -35,6 +38,7 @@ from pathlib import Path
 import torch
 
 from wote.benchmark import (
+    ROWS,
     Benchmark,
     BenchmarkConfig,
     format_table,
@@ -180,6 +184,27 @@ class Ablations:
                 "rows": rows}  # fmt: skip
 
 
+def add_comparisons(bench: Benchmark, table: dict, reference: str = "wote") -> dict:
+    """Each row's paired per-scene PDMS difference to the benchmark's ``reference`` row
+    (:mod:`wote.compare`): ``table['comparisons']`` (numbers) and a ``vs_<reference>`` column."""
+    from wote.compare import paired_difference, read_scene_scores
+
+    def scores(agent: str) -> dict[str, float]:
+        name = agent if agent in ROWS else f"ablate/{agent}"
+        return read_scene_scores(bench.layout.eval(name) / "scores.csv")
+
+    ref, out = scores(reference), []
+    for row in table["rows"]:
+        if row["agent"] == reference:
+            row[f"vs_{reference}"] = "-"
+            continue
+        d = paired_difference(scores(row["agent"]), ref, (row["agent"], reference),
+                              seed=bench.config.seed)  # fmt: skip
+        row[f"vs_{reference}"] = f"{100 * d.mean:+.1f} [{100 * d.low:+.1f}, {100 * d.high:+.1f}]"
+        out.append(d.as_dict())
+    return {**table, "comparisons": out}
+
+
 def _print(name: str, table: dict) -> None:
     rows = table["rows"]
     keys = [k for k in rows[0] if k not in _ROW_KEYS]
@@ -194,7 +219,7 @@ def run_ablations(config: AblateConfig, out_dir: str | Path, echo: bool = False)
     path = ab.bench.layout.root / "ablations.json"
     tables: dict[str, dict] = {}
     for name in config.ablations:
-        tables[name] = getattr(ab, name)()
+        tables[name] = add_comparisons(ab.bench, getattr(ab, name)())
         result = {"tables": tables, "stages": ab.bench.stages.as_list()}
         write_json_atomic(path, result)
         if echo:

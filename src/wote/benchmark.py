@@ -14,6 +14,8 @@ Stages (each resumable; a re-run skips every stage whose artifacts are complete)
    by all rows; per-agent ``scores.csv`` / ``summary.json`` under ``DIR/eval/<agent>``;
 6. report: ``DIR/report.md`` with the plots under ``DIR/report`` (:mod:`wote.report`).
 
+``DIR/comparisons.json`` holds the paired per-scene PDMS differences of ``COMPARISONS`` (WoTE vs
+model-free vs TransFuser) with bootstrap intervals (:mod:`wote.compare`).
 ``DIR/results.json`` is the list of rows (``{agent, nc, dac, ep, ttc, comfort, pdms, ...}``,
 fractions 0-1); ``DIR/run.json`` holds ``stages`` (wall time of each stage, as measured by the run
 that did the work, and whether this run skipped it), the seed and the config. Everything is
@@ -43,6 +45,9 @@ from wote.world.generate import DatasetConfig
 RULE_ROWS = ("human", "constant_velocity", "pdm_closed")
 TRAINED = ("ego_mlp", "transfuser", "model_free", "wote")
 ROWS = ("human", "constant_velocity", "ego_mlp", "transfuser", "model_free", "wote", "pdm_closed")
+# the paper's claims as paired per-scene comparisons (Table 3: WoTE vs model-free vs TransFuser)
+COMPARISONS = (("wote", "model_free"), ("wote", "transfuser"), ("model_free", "transfuser"),
+               ("wote", "ego_mlp"))  # fmt: skip
 TABLE_COLUMNS = ("nc", "dac", "ep", "ttc", "comfort", "pdms")
 SPLITS = ("train", "val", "test")
 _NOISY = (".*LeafSpec", ".*on_after_batch_transfer", ".*exists and is not empty", ".*litlogger",
@@ -322,6 +327,18 @@ def format_table(rows: list[dict], columns: tuple[str, ...] = TABLE_COLUMNS,
     return "\n".join(lines)
 
 
+def compare_rows(bench: Benchmark, rows: tuple[str, ...], seed: int) -> list[dict]:
+    """Paired per-scene PDMS differences (:mod:`wote.compare`) of the ``COMPARISONS`` present."""
+    from wote.compare import paired_difference, read_scene_scores
+
+    out = []
+    for a, b in COMPARISONS:
+        if a in rows and b in rows:
+            scores = [read_scene_scores(bench.layout.eval(n) / "scores.csv") for n in (a, b)]
+            out.append(paired_difference(*scores, names=(a, b), seed=seed).as_dict())
+    return out
+
+
 def run_benchmark(config: BenchmarkConfig, out_dir: str | Path) -> dict:
     """All stages; writes ``results.json`` (rows), ``run.json`` (stage times, seed, config) and
     the report; returns ``{rows, stages, seed, config}``."""
@@ -334,9 +351,11 @@ def run_benchmark(config: BenchmarkConfig, out_dir: str | Path) -> dict:
     bench.references()
     rows = [result_row(r, bench.ensure_eval(r, bench.agent_maker(r, ckpts), None, ckpts.get(r)))
             for r in config.rows]  # fmt: skip
-    results = {"rows": rows, "stages": bench.stages.as_list(), "seed": config.seed,
-               "config": to_dict(config)}  # fmt: skip
+    comparisons = compare_rows(bench, config.rows, config.seed)
+    results = {"rows": rows, "comparisons": comparisons, "stages": bench.stages.as_list(),
+               "seed": config.seed, "config": to_dict(config)}  # fmt: skip
     write_json_atomic(root / "results.json", rows)
+    write_json_atomic(root / "comparisons.json", comparisons)
     write_json_atomic(root / "run.json", {k: v for k, v in results.items() if k != "rows"})
     lines = ["agent," + ",".join(TABLE_COLUMNS)]
     lines += [r["agent"] + "," + ",".join(f"{r[c]:.6f}" for c in TABLE_COLUMNS) for r in rows]

@@ -232,10 +232,13 @@ def _benchmark_config(args: argparse.Namespace, cls: type, prefix: str = "", ext
 
 def cmd_benchmark(args: argparse.Namespace) -> int:
     from wote.benchmark import BenchmarkConfig, format_table, run_benchmark
+    from wote.compare import PairedDifference
 
     config = _benchmark_config(args, BenchmarkConfig)
     results = run_benchmark(config, args.out)
     print(format_table(results["rows"]))
+    for c in results["comparisons"]:
+        print(PairedDifference(**c).describe())
     print("stage wall times (s): " + ", ".join(
         f"{s['stage']} {s['seconds']}{' (skipped)' if s.get('skipped') else ''}"
         for s in results["stages"]))  # fmt: skip

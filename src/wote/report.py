@@ -157,8 +157,15 @@ def write_report(bench, results: dict, ckpts: dict[str, Path]) -> Path:
     md = ["# WoTE benchmark (synthetic world)", "",
           f"Seed {results['seed']}; test split of {rows[0]['num_scenes']} scenes; EP against "
           "PDM-Closed (NAVSIM evaluation). Percentages.", "", *_md_table(rows), "",
-          "![PDMS per agent](report/pdms.png)", "", "## Stage wall times", "",
-          "| stage | seconds | skipped in the last run |", "|---|---|---|"]  # fmt: skip
+          "![PDMS per agent](report/pdms.png)", ""]  # fmt: skip
+    if results.get("comparisons"):
+        from wote.compare import PairedDifference
+
+        md += ["Paired per-scene differences (bootstrap interval of the mean, `wote.compare`):", ""]
+        md += [f"- {PairedDifference(**c).describe()}" for c in results["comparisons"]]
+        md += [""]
+    md += ["## Stage wall times", "", "| stage | seconds | skipped in the last run |",
+           "|---|---|---|"]  # fmt: skip
     md += [f"| {s['stage']} | {s['seconds']} | {s.get('skipped', False)} |"
            for s in results["stages"]]  # fmt: skip
     if "wote" in ckpts:
