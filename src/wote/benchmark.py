@@ -316,7 +316,8 @@ def format_table(rows: list[dict], columns: tuple[str, ...] = TABLE_COLUMNS,
     width = max([len(label), *(len(str(r[label])) for r in rows)]) + 2
     head = f"{label:<{width}}" + "".join(f"{c.upper() if c != 'comfort' else 'C':>8}"
                                          for c in columns)  # fmt: skip
-    widths = {e: max(12, len(e) + 2) for e in extra}
+    widths = {e: 2 + max(10, len(e), *(len(f"{r[e]:.2f}" if isinstance(r[e], float) else str(r[e]))
+                                       for r in rows)) for e in extra}  # fmt: skip
     head += "".join(f"{e:>{widths[e]}}" for e in extra)
     lines = [head, "-" * len(head)]
     for r in rows:
