@@ -1,0 +1,44 @@
+"""Training-seed spread of the WoTE / model-free gap on one benchmark folder.
+
+Retrains model-free and WoTE with other training seeds on the same data, labels, preset and test
+split as ``wote benchmark --out DIR --seed S`` (building whatever of that folder is missing), and
+prints each pair's paired per-scene PDMS difference (:mod:`wote.compare`).
+
+    python benchmarks/training_seeds.py --out runs/benchmark --seed 0 --train-seeds 10 11
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from wote.agents import make_agent
+from wote.benchmark import Benchmark, BenchmarkConfig, result_row
+from wote.compare import paired_difference, read_scene_scores
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=Path("runs/benchmark"))
+    parser.add_argument("--seed", type=int, default=0, help="the benchmark (data) seed")
+    parser.add_argument("--train-seeds", type=int, nargs="+", default=[10, 11])
+    args = parser.parse_args()
+    bench = Benchmark(BenchmarkConfig(seed=args.seed, progress=False), args.out)
+    bench.ensure_data()
+    bench.references()
+    for train_seed in args.train_seeds:
+        names = {}
+        for agent in ("model_free", "wote"):
+            name = f"{agent}_t{train_seed}"
+            ckpt = bench.ensure_trained(name, agent, overrides=(f"seed={train_seed}",))
+            summary = bench.ensure_eval(name, lambda a=agent, c=ckpt: make_agent(a, c), None, ckpt)
+            print(f"{name}: PDMS {100 * result_row(name, summary)['pdms']:.1f}", flush=True)
+            names[agent] = name
+        a, b = (read_scene_scores(bench.layout.eval(names[k]) / "scores.csv")
+                for k in ("wote", "model_free"))  # fmt: skip
+        d = paired_difference(a, b, (names["wote"], names["model_free"]), seed=args.seed)
+        print(d.describe(), flush=True)
+
+
+if __name__ == "__main__":
+    main()
