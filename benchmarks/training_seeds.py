@@ -14,7 +14,7 @@ from pathlib import Path
 
 from wote.agents import make_agent
 from wote.benchmark import Benchmark, BenchmarkConfig, result_row
-from wote.compare import paired_difference, read_scene_scores
+from wote.compare import paired_difference
 
 
 def main() -> None:
@@ -34,9 +34,8 @@ def main() -> None:
             summary = bench.ensure_eval(name, lambda a=agent, c=ckpt: make_agent(a, c), None, ckpt)
             print(f"{name}: PDMS {100 * result_row(name, summary)['pdms']:.1f}", flush=True)
             names[agent] = name
-        a, b = (read_scene_scores(bench.layout.eval(names[k]) / "scores.csv")
-                for k in ("wote", "model_free"))  # fmt: skip
-        d = paired_difference(a, b, (names["wote"], names["model_free"]), seed=args.seed)
+        a, b = names["wote"], names["model_free"]
+        d = paired_difference(bench.scene_scores(a), bench.scene_scores(b), (a, b), seed=args.seed)
         print(d.describe(), flush=True)
 
 

@@ -187,22 +187,21 @@ class Ablations:
 def add_comparisons(bench: Benchmark, table: dict, reference: str = "wote") -> dict:
     """Each row's paired per-scene PDMS difference to the benchmark's ``reference`` row
     (:mod:`wote.compare`): ``table['comparisons']`` (numbers) and a ``vs_<reference>`` column."""
-    from wote.compare import paired_difference, read_scene_scores
+    from wote.compare import paired_difference
 
-    def scores(agent: str) -> dict[str, float]:
-        name = agent if agent in ROWS else f"ablate/{agent}"
-        return read_scene_scores(bench.layout.eval(name) / "scores.csv")
+    def scores(agent: str) -> dict[str, float]:  # benchmark rows, else ablation variants
+        return bench.scene_scores(agent if agent in ROWS else f"ablate/{agent}")
 
-    ref, out = scores(reference), []
+    ref, rows, out = scores(reference), [], []
     for row in table["rows"]:
-        if row["agent"] == reference:
-            row[f"vs_{reference}"] = "-"
-            continue
-        d = paired_difference(scores(row["agent"]), ref, (row["agent"], reference),
-                              seed=bench.config.seed)  # fmt: skip
-        row[f"vs_{reference}"] = f"{100 * d.mean:+.1f} [{100 * d.low:+.1f}, {100 * d.high:+.1f}]"
-        out.append(d.as_dict())
-    return {**table, "comparisons": out}
+        column = "-"
+        if row["agent"] != reference:
+            d = paired_difference(scores(row["agent"]), ref, (row["agent"], reference),
+                                  seed=bench.config.seed)  # fmt: skip
+            column = f"{100 * d.mean:+.1f} [{100 * d.low:+.1f}, {100 * d.high:+.1f}]"
+            out.append(d.as_dict())
+        rows.append({**row, f"vs_{reference}": column})
+    return {**table, "rows": rows, "comparisons": out}
 
 
 def _print(name: str, table: dict) -> None:

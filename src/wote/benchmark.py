@@ -15,7 +15,8 @@ Stages (each resumable; a re-run skips every stage whose artifacts are complete)
 6. report: ``DIR/report.md`` with the plots under ``DIR/report`` (:mod:`wote.report`).
 
 ``DIR/comparisons.json`` holds the paired per-scene PDMS differences of ``COMPARISONS`` (WoTE vs
-model-free vs TransFuser) with bootstrap intervals (:mod:`wote.compare`).
+model-free, TransFuser and the ego MLP; model-free vs TransFuser) with bootstrap intervals
+(:mod:`wote.compare`).
 ``DIR/results.json`` is the list of rows (``{agent, nc, dac, ep, ttc, comfort, pdms, ...}``,
 fractions 0-1); ``DIR/run.json`` holds ``stages`` (wall time of each stage, as measured by the run
 that did the work, and whether this run skipped it), the seed and the config. Everything is
@@ -255,6 +256,12 @@ class Benchmark:
                                     for t, p in zip(z["tokens"].tolist(), z["poses"])}  # fmt: skip
         return self._references
 
+    def scene_scores(self, name: str) -> dict[str, float]:
+        """Per-scene PDMS {token: pdms} of a finished evaluation ``DIR/eval/<name>``."""
+        from wote.compare import read_scene_scores
+
+        return read_scene_scores(self.layout.eval(name) / "scores.csv")
+
     def ensure_eval(self, name: str, make: Callable[[], Callable[[Scene], Trajectory]],
                     meta: dict | None = None, checkpoint: Path | None = None) -> dict:  # fmt: skip
         """Evaluate the agent ``make()`` builds on the test split (or read the finished summary;
@@ -330,19 +337,20 @@ def format_table(rows: list[dict], columns: tuple[str, ...] = TABLE_COLUMNS,
 
 def compare_rows(bench: Benchmark, rows: tuple[str, ...], seed: int) -> list[dict]:
     """Paired per-scene PDMS differences (:mod:`wote.compare`) of the ``COMPARISONS`` present."""
-    from wote.compare import paired_difference, read_scene_scores
+    from wote.compare import paired_difference
 
-    out = []
-    for a, b in COMPARISONS:
-        if a in rows and b in rows:
-            scores = [read_scene_scores(bench.layout.eval(n) / "scores.csv") for n in (a, b)]
-            out.append(paired_difference(*scores, names=(a, b), seed=seed).as_dict())
-    return out
+    return [paired_difference(bench.scene_scores(a), bench.scene_scores(b), (a, b), seed=seed)
+            .as_dict() for a, b in COMPARISONS if a in rows and b in rows]  # fmt: skip
+
+
+def _run_record(results: dict) -> dict:
+    """``run.json``: everything but the rows and comparisons (they have their own files)."""
+    return {k: v for k, v in results.items() if k not in ("rows", "comparisons")}
 
 
 def run_benchmark(config: BenchmarkConfig, out_dir: str | Path) -> dict:
     """All stages; writes ``results.json`` (rows), ``run.json`` (stage times, seed, config) and
-    the report; returns ``{rows, stages, seed, config}``."""
+    the report; returns ``{rows, comparisons, stages, seed, config}``."""
     bench = Benchmark(config, out_dir)
     root = bench.layout.root
     save_config(config, root / "benchmark_config.yaml")
@@ -357,7 +365,7 @@ def run_benchmark(config: BenchmarkConfig, out_dir: str | Path) -> dict:
                "seed": config.seed, "config": to_dict(config)}  # fmt: skip
     write_json_atomic(root / "results.json", rows)
     write_json_atomic(root / "comparisons.json", comparisons)
-    write_json_atomic(root / "run.json", {k: v for k, v in results.items() if k != "rows"})
+    write_json_atomic(root / "run.json", _run_record(results))
     lines = ["agent," + ",".join(TABLE_COLUMNS)]
     lines += [r["agent"] + "," + ",".join(f"{r[c]:.6f}" for c in TABLE_COLUMNS) for r in rows]
     write_text_atomic(root / "results.csv", "\n".join(lines) + "\n")
@@ -373,5 +381,5 @@ def run_benchmark(config: BenchmarkConfig, out_dir: str | Path) -> dict:
         bench.stages.record.setdefault("report", {"seconds": None})["skipped"] = True
     bench.stages.seen.append("report")
     results["stages"] = bench.stages.as_list()
-    write_json_atomic(root / "run.json", {k: v for k, v in results.items() if k != "rows"})
+    write_json_atomic(root / "run.json", _run_record(results))
     return results

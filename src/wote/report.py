@@ -14,7 +14,6 @@ loses most (an honest failure case), from the per-scene CSVs of the evaluation.
 
 from __future__ import annotations
 
-import csv
 import io
 from pathlib import Path
 
@@ -42,19 +41,14 @@ def _save(fig: Figure, path: Path) -> None:
     write_bytes_atomic(path, buf.getvalue())
 
 
-def _per_scene_pdms(path: Path) -> dict[str, float]:
-    if not path.exists():
-        return {}
-    with open(path, newline="") as f:
-        return {r["token"]: float(r["pdms"]) for r in csv.DictReader(f)}
-
-
 def pick_scenes(bench, k: int) -> list[Scene]:
     """``k`` test scenes: the largest WoTE - TransFuser PDMS gains, then the largest loss."""
     scenes = bench.test_scenes()
-    w = _per_scene_pdms(bench.layout.eval("wote") / "scores.csv")
-    t = _per_scene_pdms(bench.layout.eval("transfuser") / "scores.csv")
-    if not w or not t or k < 1:
+    names = ("wote", "transfuser")
+    if k < 1 or not all((bench.layout.eval(n) / "scores.csv").exists() for n in names):
+        return scenes[:k]
+    w, t = (bench.scene_scores(n) for n in names)
+    if not w or not t:
         return scenes[:k]
     gain = np.array([w.get(s.token, 0.0) - t.get(s.token, 0.0) for s in scenes])
     order = list(np.argsort(-gain, kind="stable"))
