@@ -2,7 +2,8 @@
 
 Retrains model-free and WoTE with other training seeds on the same data, labels, preset and test
 split as ``wote benchmark --out DIR --seed S`` (building whatever of that folder is missing), and
-prints each pair's paired per-scene PDMS difference (:mod:`wote.compare`).
+prints each pair's paired per-scene PDMS difference (:mod:`wote.compare`), and the difference
+pooled over all training seeds, the benchmark's own pair (training seed = ``--seed``) included.
 
     python benchmarks/training_seeds.py --out runs/benchmark --seed 0 --train-seeds 10 11
 """
@@ -26,6 +27,10 @@ def main() -> None:
     bench = Benchmark(BenchmarkConfig(seed=args.seed, progress=False), args.out)
     bench.ensure_data()
     bench.references()
+    pairs = [("wote", "model_free")]  # the benchmark's own pair, training seed = --seed
+    for agent in pairs[0]:
+        ckpt = bench.ensure_trained(agent, agent)
+        bench.ensure_eval(agent, lambda a=agent, c=ckpt: make_agent(a, c), None, ckpt)
     for train_seed in args.train_seeds:
         names = {}
         for agent in ("model_free", "wote"):
@@ -37,6 +42,13 @@ def main() -> None:
         a, b = names["wote"], names["model_free"]
         d = paired_difference(bench.scene_scores(a), bench.scene_scores(b), (a, b), seed=args.seed)
         print(d.describe(), flush=True)
+        pairs.append((a, b))
+    pooled = [
+        {f"{a}/{t}": v for a, _ in pairs for t, v in bench.scene_scores(a).items()},
+        {f"{a}/{t}": v for a, b in pairs for t, v in bench.scene_scores(b).items()},
+    ]  # scene pairs of every training seed, keyed by the WoTE run they belong to
+    names = (f"wote ({len(pairs)} training seeds)", "model_free")
+    print(paired_difference(*pooled, names, seed=args.seed).describe(), flush=True)
 
 
 if __name__ == "__main__":

@@ -3,11 +3,14 @@
 #   train(load_config(TrainConfig, "configs/cpu.yaml", ["data.dataset=...", "data.anchors=..."]), out)
 # Inputs: camera 3 x 64 x 256, LiDAR 2 sweeps x 128 x 128 (0.5 m cells), BEV targets 64 x 128
 # (0.5 m, the same 32 m x 64 m area as the paper's 128 x 256); 64-256 anchors, 32 scored per sample.
+# The BEV state keeps the paper's 8 x 8 token grid (8 m cells): the LiDAR branch's last stage has
+# stride 1, so 128 x 128 LiDAR / 16 = 8 x 8. A 4 x 4 grid (16 m cells) trains WoTE 2.8x faster,
+# but there WoTE's lead over model-free did not survive other training seeds (benchmarks/RESULTS.md).
 agent: wote
 seed: 0
 model:
   d_model: 64
-  tokens_hw: [4, 4]
+  tokens_hw: [8, 8]  # the paper's; over the LiDAR's 64 m x 64 m
   encoder:
     kind: transfuser
     transfuser:
@@ -16,7 +19,8 @@ model:
       image_width: 16
       lidar_width: 16
       image_anchors: [2, 8]
-      lidar_anchors: [4, 4]
+      lidar_anchors: [8, 8]
+      lidar_last_stride: 1  # 8 x 8 BEV map from the 128 x 128 LiDAR grid
       n_layer: 1
       block_exp: 2
       lidar_channels: 2  # = data.features.lidar_seq_len (no ground channel)

@@ -4,6 +4,7 @@ re-run that skips every stage, and test-time ablations on the same folder."""
 from __future__ import annotations
 
 import json
+import shutil
 import time
 
 import pytest
@@ -13,6 +14,7 @@ from wote.benchmark import (
     COMPARISONS,
     ROWS,
     TABLE_COLUMNS,
+    Benchmark,
     BenchmarkConfig,
     format_table,
     run_benchmark,
@@ -96,6 +98,20 @@ def test_rerun_skips_every_stage(bench_dir):
     assert {s["stage"]: s["seconds"] for s in again["stages"]} == {
         s["stage"]: s["seconds"] for s in results["stages"]
     }
+
+
+def test_a_changed_model_config_retrains_instead_of_resuming(bench_dir, tmp_path):
+    out, _, _ = bench_dir
+    folder = tmp_path / "bench"
+    (folder / "train").mkdir(parents=True)
+    for sub in ("data", "anchors", "labels_8", "cache"):  # reuse the data and labels
+        (folder / sub).symlink_to(out / sub)
+    shutil.copytree(out / "train" / "model_free", folder / "train" / "model_free")
+    changed = ("model.reward.head_hidden=8",)  # a model change: its checkpoint cannot resume
+    ckpt = Benchmark(TINY, folder).ensure_trained("model_free", "model_free", overrides=changed)
+    done = json.loads((folder / "train" / "model_free" / "done.json").read_text())
+    assert done["config"]["model"]["reward"]["head_hidden"] == 8 and ckpt.exists()
+    assert len(list((folder / "train" / "model_free" / "logs").iterdir())) == 1  # one run's logs
 
 
 def test_ablate_generalisation_to_unseen_anchors(bench_dir):

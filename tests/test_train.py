@@ -182,6 +182,23 @@ def test_config_checks_name_the_fields(tiny):
         check_config(replace(tiny, agent="nope"))
 
 
+def test_cpu_preset_file_and_cpu_config_are_the_same_model():
+    from wote.model import cpu_config
+
+    cfg = load_config(TrainConfig, REPO / "configs" / "cpu.yaml", ["data.dataset=x"])
+    assert cfg.model == cpu_config()  # benchmarks/latency.py times cpu_config()
+
+
+def test_check_config_refuses_more_tokens_than_the_bev_map_has():
+    cfg = load_config(TrainConfig, REPO / "configs" / "cpu.yaml", ["data.dataset=x"])
+    check_config(cfg)  # 128 px LiDAR / 16 = 8 x 8 tokens
+    coarse = ["data.dataset=x", "model.encoder.transfuser.lidar_last_stride=2"]
+    with pytest.raises(ConfigError, match="BEV map is 4 x 4.*last stride to 1"):
+        check_config(load_config(TrainConfig, REPO / "configs" / "cpu.yaml", coarse))
+    fine = [*coarse, "model.tokens_hw=[4, 4]"]
+    check_config(load_config(TrainConfig, REPO / "configs" / "cpu.yaml", fine))
+
+
 @pytest.mark.parametrize("preset", ["cpu.yaml", "paper.yaml"])
 def test_presets_load_and_are_consistent(preset):
     cfg = load_config(TrainConfig, REPO / "configs" / preset, ["data.dataset=x"])

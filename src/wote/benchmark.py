@@ -27,6 +27,7 @@ deterministic given ``seed`` (CPU training is deterministic).
 from __future__ import annotations
 
 import json
+import shutil
 import time
 import warnings
 from collections.abc import Callable
@@ -196,20 +197,33 @@ class Benchmark:
 
     def ensure_trained(self, name: str, agent: str, n: int | None = None,
                        overrides: tuple[str, ...] = ()) -> Path:  # fmt: skip
-        """Train (or resume, or skip) one agent; returns its best checkpoint."""
+        """Train (or resume, or skip) one agent; returns its best checkpoint.
+
+        A finished run with the same config is skipped; an unfinished one (no ``done.json``)
+        resumes from its last checkpoint; a finished run of another config (e.g. after a change
+        of the preset) is trained again from scratch."""
         from wote.train import train
 
         config, out = self.train_config(agent, n, overrides), self.layout.train(name)
         marker, wanted = out / "done.json", to_dict(config)
 
-        def done() -> bool:
+        def finished() -> dict | None:
             try:
-                info = json.loads(marker.read_text())
+                return json.loads(marker.read_text())
             except (OSError, ValueError):
-                return False
-            return info["config"] == wanted and (out / info["checkpoint"]).exists()
+                return None
+
+        def done() -> bool:
+            info = finished()
+            return (
+                info is not None
+                and info["config"] == wanted
+                and (out / info["checkpoint"]).exists()
+            )
 
         def fit() -> None:
+            if finished() is not None:  # done() was False: another config finished here
+                shutil.rmtree(out)  # its checkpoints and logs would mix with the new run's
             with warnings.catch_warnings():
                 for pattern in _NOISY:
                     warnings.filterwarnings("ignore", pattern)

@@ -61,7 +61,7 @@ from wote.model import (
     model_free_config,
     wote_loss,
 )
-from wote.model.backbones import required_inputs
+from wote.model.backbones import lidar_map_side, required_inputs
 from wote.model.losses import trajectory_loss, transfuser_baseline_loss
 from wote.types import PLAN_DT_S, ValidationError
 
@@ -160,6 +160,11 @@ def check_config(config: TrainConfig) -> None:
         errors.append(f"model.encoder.bev_raster.in_channels={enc.bev_raster.in_channels}, but "
                       f"data.bev_raster_frames={d.bev_raster_frames} gives "
                       f"{NUM_BEV_CLASSES * d.bev_raster_frames}")  # fmt: skip
+    side = lidar_map_side(enc, d.features.lidar_grid_px)
+    if "lidar" in inputs and side is not None and side < max(m.tokens_hw):
+        errors.append(f"model.tokens_hw={m.tokens_hw}, but the {enc.kind} encoder's BEV map is "
+                      f"{side} x {side}: pooling would copy cells (set the LiDAR ResNet's last "
+                      "stride to 1 or use fewer tokens)")  # fmt: skip
     extent = (bev.x_min_m, bev.x_min_m + bev.height_px * bev.pixel_size_m,
               bev.y_min_m, bev.y_min_m + bev.width_px * bev.pixel_size_m)  # fmt: skip
     if inputs and tuple(m.bev_decoder.output_size) != (bev.height_px, bev.width_px):

@@ -34,6 +34,20 @@ def test_focal_loss_hand_computed():
     )
 
 
+def test_class_weighted_focal_loss_is_the_weighted_mean():
+    torch.manual_seed(0)
+    lg, tg = torch.randn(2, 4, 3, 5), torch.randint(0, 4, (2, 3, 5))
+    weights = (1.0, 2.0, 0.5, 5.0)
+    # gamma = 0, alpha = 1: the class-weighted cross-entropy, normalised the same way
+    torch.testing.assert_close(
+        focal_loss(lg, tg, 1.0, 0.0, weights),
+        torch.nn.functional.cross_entropy(lg, tg, weight=torch.tensor(weights)),
+    )
+    torch.testing.assert_close(focal_loss(lg, tg, 0.5, 2.0, (3.0,) * 4), focal_loss(lg, tg))
+    with pytest.raises(ValueError, match="4 classes"):
+        focal_loss(lg, tg, 0.5, 2.0, (1.0, 2.0))
+
+
 def test_imitation_target_and_soft_cross_entropy():
     anchors = torch.zeros(1, 2, 8, 3)
     anchors[0, 1, :, 0] = 0.5  # distance sqrt(8 * 0.25) = sqrt(2)

@@ -51,6 +51,17 @@ def test_resnet34_size_and_stage_shapes():
     ]
 
 
+def test_last_stride_one_keeps_stage_three_resolution_and_weight_names():
+    torch.manual_seed(0)
+    strided = ResNet(ResNetConfig(layers=(1, 1, 1, 1), width=4, in_channels=2)).eval()
+    dense = ResNet(ResNetConfig(layers=(1, 1, 1, 1), width=4, in_channels=2, last_stride=1))
+    dense.load_state_dict(strided.state_dict())  # same parameters, only the stride differs
+    x = torch.rand(1, 2, 128, 128)
+    feats = dense.eval()(x)
+    assert [tuple(f.shape[-2:]) for f in feats] == [(32, 32), (16, 16), (8, 8), (8, 8)]
+    torch.testing.assert_close(feats[2], strided(x)[2])  # stages 1-3 are untouched
+
+
 def test_state_dict_round_trip_through_file(tmp_path):
     torch.manual_seed(0)
     src = ResNet(ResNetConfig(layers=RESNET18_LAYERS, width=8, num_classes=5)).eval()

@@ -34,6 +34,7 @@ class LiDAREncoderConfig:
     layers: tuple[int, int, int, int] = RESNET34_LAYERS
     width: int = 64
     lidar_channels: int = 2  # 2 per sweep
+    last_stride: int = 2  # 1: output stride 16 (see ResNetConfig)
     extent_m: tuple[float, float, float, float] = (-32.0, 32.0, -32.0, 32.0)
 
 
@@ -53,12 +54,14 @@ class BEVEncoderConfig:
 
 
 class LiDAREncoder(nn.Module):
-    """features['lidar'] (B, C_l, Hl, Wl) -> (B, 8w, Hl/32, Wl/32)."""
+    """features['lidar'] (B, C_l, Hl, Wl) -> (B, 8w, Hl/32, Wl/32) (/16 with ``last_stride=1``)."""
 
     def __init__(self, cfg: LiDAREncoderConfig):
         super().__init__()
         self.extent_m = cfg.extent_m
-        self.lidar_encoder = ResNet(ResNetConfig(cfg.layers, cfg.width, cfg.lidar_channels))
+        self.lidar_encoder = ResNet(
+            ResNetConfig(cfg.layers, cfg.width, cfg.lidar_channels, last_stride=cfg.last_stride)
+        )
         self.out_channels = self.lidar_encoder.channels[-1]
 
     def forward(self, features: dict[str, Tensor]) -> Tensor:
@@ -102,6 +105,13 @@ def build_bev_encoder(cfg: BEVEncoderConfig) -> nn.Module:
         f"encoder.kind: unknown BEV encoder {cfg.kind!r} "
         "(expected 'transfuser', 'lidar' or 'bev_raster')"
     )
+
+
+def lidar_map_side(cfg: BEVEncoderConfig, lidar_grid_px: int) -> int | None:
+    """Side of the square BEV map a LiDAR-based encoder makes from a ``lidar_grid_px`` grid (the
+    ResNet's output stride, 32 or 16 with a last stride of 1); None for ``bev_raster``."""
+    stride = {"transfuser": cfg.transfuser.lidar_last_stride, "lidar": cfg.lidar.last_stride}
+    return lidar_grid_px // (16 * stride[cfg.kind]) if cfg.kind in stride else None
 
 
 def required_inputs(cfg: BEVEncoderConfig) -> tuple[str, ...]:

@@ -11,7 +11,8 @@ apply, wote_spec.md §8):
   scored anchors; ``offset_im`` the same for the refinement decoder's score (weight 0.1);
 - ``sim`` (Eq. 7): BCE with soft targets (NC in {0, 0.5, 1}, EP continuous) per metric, summed over
   the five metrics (= the authors' mean x 5);
-- ``bev`` / ``future_bev`` (Eq. 6): focal loss on the current and on the supervised future maps.
+- ``bev`` / ``future_bev`` (Eq. 6): focal loss on the current and on the supervised future maps,
+  optionally weighted per class (``bev_class_weights``).
 
 Fixes of the authors' loss code (wote_spec.md §8, §12.1):
 1. the imitation CE uses log_softmax of the logits; the authors softmax, clamp to [1e-6, 1 - 1e-6]
@@ -45,13 +46,34 @@ class WoTELossConfig:
     future_bev_weight: float = 0.1
     focal_alpha: float = 0.5
     focal_gamma: float = 2.0
+    # per-class pixel weights of both BEV focal losses, indexed by BevClass (empty: unweighted);
+    # e.g. up-weighting vehicles and the ego, a few percent of the pixels, makes the world model
+    # forecast where they go rather than only the road
+    bev_class_weights: tuple[float, ...] = ()
 
 
-def focal_loss(logits: Tensor, target: Tensor, alpha: float = 0.5, gamma: float = 2.0) -> Tensor:
-    """Multi-class focal loss, mean over pixels: logits (B, L, H, W), target (B, H, W) long."""
-    log_p = F.log_softmax(logits, dim=1)
-    log_pt = log_p.gather(1, target[:, None].long()).squeeze(1)  # (B, H, W)
-    return (-alpha * (1 - log_pt.exp()) ** gamma * log_pt).mean()
+def focal_loss(
+    logits: Tensor,
+    target: Tensor,
+    alpha: float = 0.5,
+    gamma: float = 2.0,
+    class_weights: tuple[float, ...] = (),
+) -> Tensor:
+    """Multi-class focal loss over pixels: logits (B, L, H, W), target (B, H, W) long.
+
+    The mean over pixels, or with ``class_weights`` (L,) the mean weighted by each pixel's target
+    class (as ``cross_entropy(weight=...)`` normalises)."""
+    target = target[:, None].long()
+    log_pt = F.log_softmax(logits, dim=1).gather(1, target).squeeze(1)  # (B, H, W)
+    loss = -alpha * (1 - log_pt.exp()) ** gamma * log_pt
+    if not class_weights:
+        return loss.mean()
+    if len(class_weights) != logits.shape[1]:
+        raise ValueError(
+            f"bev_class_weights has {len(class_weights)} entries for {logits.shape[1]} classes"
+        )
+    w = logits.new_tensor(class_weights)[target.squeeze(1)]  # (B, H, W)
+    return (w * loss).sum() / w.sum().clamp_min(1e-12)
 
 
 def soft_cross_entropy(logits: Tensor, target_prob: Tensor) -> Tensor:
@@ -87,7 +109,11 @@ def sim_reward_bce(sim_logits: Tensor, sim_target: Tensor) -> Tensor:
 
 
 def future_bev_focal(
-    future_logits: Tensor, future_target: Tensor, alpha: float, gamma: float
+    future_logits: Tensor,
+    future_target: Tensor,
+    alpha: float,
+    gamma: float,
+    class_weights: tuple[float, ...] = (),
 ) -> Tensor:
     """Focal loss on the supervised futures: (B, S, K, L, H, W) vs (B, S, K_t, H, W), K_t in {K, 1}
     (K_t = 1: only the last step, the authors' single 4-s target)."""
@@ -97,7 +123,7 @@ def future_bev_focal(
     elif k_t != k:
         raise ValueError(f"future_bev_semantic has {k_t} frames, the world model {k} steps")
     logits = future_logits.flatten(0, 2)  # (B*S*K, L, H, W)
-    return focal_loss(logits, future_target.flatten(0, 2), alpha, gamma)
+    return focal_loss(logits, future_target.flatten(0, 2), alpha, gamma, class_weights)
 
 
 def wote_loss(
@@ -124,7 +150,11 @@ def wote_loss(
         weights["sim"] = cfg.sim_weight
     if output.bev_logits is not None and "bev_semantic" in targets:
         terms["bev"] = focal_loss(
-            output.bev_logits, targets["bev_semantic"], cfg.focal_alpha, cfg.focal_gamma
+            output.bev_logits,
+            targets["bev_semantic"],
+            cfg.focal_alpha,
+            cfg.focal_gamma,
+            cfg.bev_class_weights,
         )
         weights["bev"] = cfg.bev_weight
     if output.future_bev_logits is not None and "future_bev_semantic" in targets:
@@ -133,6 +163,7 @@ def wote_loss(
             targets["future_bev_semantic"],
             cfg.focal_alpha,
             cfg.focal_gamma,
+            cfg.bev_class_weights,
         )
         weights["future_bev"] = cfg.future_bev_weight
     terms["total"] = sum(weights[k] * v for k, v in terms.items())

@@ -29,6 +29,9 @@ class ResNetConfig:
     width: int = 64  # channels of stage 1; stage i has width * 2**i
     in_channels: int = 3
     num_classes: int = 0  # 0: no classifier (``fc``), the model is a feature extractor
+    # stride of stage 4: 1 keeps stage 3's resolution (output stride 16 instead of 32), e.g. an
+    # 8 x 8 BEV map from a 128 x 128 LiDAR grid; the weights are the same either way
+    last_stride: int = 2
 
 
 class BasicBlock(nn.Module):
@@ -55,7 +58,8 @@ class BasicBlock(nn.Module):
 
 
 class ResNet(nn.Module):
-    """ResNet with BasicBlocks. ``forward`` returns the four stage outputs (strides 4, 8, 16, 32),
+    """ResNet with BasicBlocks. ``forward`` returns the four stage outputs (strides 4, 8, 16, 32;
+    the last 16 with ``last_stride=1``),
     or class logits when ``num_classes > 0``; ``stem`` and ``stages`` allow stepping stage by stage
     (the TransFuser backbone fuses between stages)."""
 
@@ -70,7 +74,7 @@ class ResNet(nn.Module):
         self.channels = tuple(w * 2**i for i in range(4))  # (w, 2w, 4w, 8w)
         c_prev = w
         for i, (n_blocks, c) in enumerate(zip(config.layers, self.channels)):
-            stride = 1 if i == 0 else 2
+            stride = 1 if i == 0 else (config.last_stride if i == 3 else 2)
             blocks = [
                 BasicBlock(c_prev if j == 0 else c, c, stride if j == 0 else 1)
                 for j in range(n_blocks)

@@ -5,6 +5,7 @@ of the four ResNet stages both feature maps are average-pooled to small anchor g
 LiDAR 8x8), concatenated into one token sequence, mixed by a small GPT (pre-LN blocks), split,
 upsampled back and added residually to their branches. The BEV state is the LiDAR branch's last
 stage after the fourth fusion: (B, 8w, Hl/32, Wl/32), i.e. (B, 512, 8, 8) for the paper's sizes.
+A small CPU grid keeps the paper's 8 x 8 map with ``lidar_last_stride=1`` (128 x 128 LiDAR / 16).
 
 Frames: the LiDAR histogram has rows = x (forward, increasing) and columns = y (left, increasing)
 over ``extent_m``; the BEV map keeps that layout.
@@ -34,6 +35,7 @@ class TransFuserConfig:
     lidar_channels: int = 2  # 2 per sweep (the data pipeline's histogram); authors: 1
     image_anchors: tuple[int, int] = (8, 32)  # token grid the image features are pooled to
     lidar_anchors: tuple[int, int] = (8, 8)
+    lidar_last_stride: int = 2  # 1: BEV map at LiDAR stride 16 (8 x 8 from a 128 x 128 grid)
     n_layer: int = 2  # GPT blocks per fusion
     n_head: int = 4
     block_exp: int = 4  # MLP expansion
@@ -120,7 +122,7 @@ class GPTFusion(nn.Module):
 
 class TransFuserEncoder(nn.Module):
     """features['camera'] (B, 3, Hc, Wc) in [0, 1], features['lidar'] (B, C_l, Hl, Wl)
-    -> BEV map (B, 8 * lidar_width, Hl/32, Wl/32)."""
+    -> BEV map (B, 8 * lidar_width, Hl/32, Wl/32) (Hl/16, Wl/16 with ``lidar_last_stride=1``)."""
 
     def __init__(self, cfg: TransFuserConfig):
         super().__init__()
@@ -130,7 +132,12 @@ class TransFuserEncoder(nn.Module):
             ResNetConfig(cfg.image_layers, cfg.image_width, cfg.camera_channels)
         )
         self.lidar_encoder = ResNet(
-            ResNetConfig(cfg.lidar_layers, cfg.lidar_width, cfg.lidar_channels)
+            ResNetConfig(
+                cfg.lidar_layers,
+                cfg.lidar_width,
+                cfg.lidar_channels,
+                last_stride=cfg.lidar_last_stride,
+            )
         )
         self.fusions = nn.ModuleList(
             GPTFusion(ci, cl, cfg)
@@ -151,4 +158,4 @@ class TransFuserEncoder(nn.Module):
             img, lidar = img_stage(img), lidar_stage(lidar)
             img_res, lidar_res = fusion(img, lidar)
             img, lidar = img + img_res, lidar + lidar_res
-        return lidar  # (B, 8 wl, Hl/32, Wl/32); the image branch output is not used
+        return lidar  # (B, 8 wl, Hl/32, Wl/32) or /16; the image branch output is not used

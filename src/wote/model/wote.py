@@ -255,20 +255,22 @@ def paper_config(**overrides) -> WoTEConfig:
 
 
 def cpu_config(**overrides) -> WoTEConfig:
-    """A tiny WoTE that trains on a laptop CPU (e.g. camera 3x64x256, LiDAR 2x128x128)."""
+    """The model of ``configs/cpu.yaml``: a tiny WoTE that trains on a laptop CPU (camera
+    3x64x256, LiDAR 2x128x128 -> 8x8 BEV tokens, BEV targets 64x128)."""
     tf = TransFuserConfig(
         image_layers=(1, 1, 1, 1),
         lidar_layers=(1, 1, 1, 1),
         image_width=16,
         lidar_width=16,
         image_anchors=(2, 8),
-        lidar_anchors=(4, 4),
+        lidar_anchors=(8, 8),
+        lidar_last_stride=1,
         n_layer=1,
         block_exp=2,
     )
     cfg = WoTEConfig(
         d_model=64,
-        tokens_hw=(4, 4),
+        tokens_hw=(8, 8),
         encoder=BEVEncoderConfig(transfuser=tf),
         trajectory=TrajectoryConfig(
             te_hidden=64,
@@ -283,7 +285,7 @@ def cpu_config(**overrides) -> WoTEConfig:
         ),
         world_model=WorldModelConfig(n_layer=1, n_head=4, d_ffn=128),
         reward=RewardConfig(head_hidden=32),
-        bev_decoder=BEVDecoderConfig(output_size=(32, 64), hidden=16, intermediate_size=(16, 16)),
+        bev_decoder=BEVDecoderConfig(output_size=(64, 128), hidden=16, intermediate_size=(16, 16)),
         train_num_anchors=32,
     )
     return replace(cfg, **overrides)
