@@ -65,9 +65,10 @@ def make_anchors(n: int = 12) -> np.ndarray:
 def tiny_model() -> WoTEConfig:
     tf = TransFuserConfig(
         image_layers=(1, 1, 1, 1), lidar_layers=(1, 1, 1, 1), image_width=8, lidar_width=8,
-        lidar_channels=1, image_anchors=(1, 4), lidar_anchors=(2, 2), n_layer=1, n_head=2,
-        block_exp=2,
+        lidar_channels=1, image_anchors=(1, 4), lidar_anchors=(2, 2), lidar_last_stride=1,
+        n_layer=1, n_head=2, block_exp=2,
     )  # fmt: skip
+    # lidar_last_stride=1: the 32 px LiDAR grid / 16 gives the 2 x 2 token grid
     return WoTEConfig(
         d_model=32, tokens_hw=(2, 2), encoder=BEVEncoderConfig(transfuser=tf),
         trajectory=TrajectoryConfig(
