@@ -4,7 +4,7 @@
 # Inputs: camera 3 x 64 x 256, LiDAR 2 sweeps x 128 x 128 (0.5 m cells), BEV targets 64 x 128
 # (0.5 m, the same 32 m x 64 m area as the paper's 128 x 256); 64-256 anchors, 32 scored per sample.
 # The BEV state keeps the paper's 8 x 8 token grid (8 m cells): the LiDAR branch's last stage has
-# stride 1, so 128 x 128 LiDAR / 16 = 8 x 8. A 4 x 4 grid (16 m cells) trains WoTE 2.8x faster,
+# stride 1, so 128 x 128 LiDAR / 16 = 8 x 8. A 4 x 4 grid (16 m cells) trains WoTE 2.5x faster,
 # but there WoTE's lead over model-free did not survive other training seeds (benchmarks/RESULTS.md).
 agent: wote
 seed: 0
