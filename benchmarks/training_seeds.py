@@ -15,7 +15,7 @@ from pathlib import Path
 
 from wote.agents import make_agent
 from wote.benchmark import Benchmark, BenchmarkConfig, result_row
-from wote.compare import paired_difference
+from wote.compare import paired_difference, pooled_difference
 
 
 def main() -> None:
@@ -43,12 +43,9 @@ def main() -> None:
         d = paired_difference(bench.scene_scores(a), bench.scene_scores(b), (a, b), seed=args.seed)
         print(d.describe(), flush=True)
         pairs.append((a, b))
-    pooled = [
-        {f"{a}/{t}": v for a, _ in pairs for t, v in bench.scene_scores(a).items()},
-        {f"{a}/{t}": v for a, b in pairs for t, v in bench.scene_scores(b).items()},
-    ]  # scene pairs of every training seed, keyed by the WoTE run they belong to
+    scores = [(bench.scene_scores(a), bench.scene_scores(b)) for a, b in pairs]
     names = (f"wote ({len(pairs)} training seeds)", "model_free")
-    print(paired_difference(*pooled, names, seed=args.seed).describe(), flush=True)
+    print(pooled_difference(scores, names, seed=args.seed).describe(), flush=True)
 
 
 if __name__ == "__main__":

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from wote.compare import paired_difference, read_scene_scores
+from wote.compare import paired_difference, pooled_difference, read_scene_scores
 from wote.types import ValidationError
 
 
@@ -60,3 +60,11 @@ def test_read_scene_scores_names_file_and_problem(tmp_path):
     twice.write_text("token,pdms\nt1,0.5\nt1,0.7\n")
     with pytest.raises(ValidationError, match="twice.csv.*'t1' has several rows"):
         read_scene_scores(twice)
+
+
+def test_pooled_difference_keeps_the_runs_apart():
+    first = (scores([1.0, 0.5]), scores([0.5, 0.5]))  # the same tokens in both runs
+    second = (scores([0.0, 1.0]), scores([1.0, 1.0]))
+    pooled = pooled_difference([first, second], ("a", "b"))
+    assert pooled.num_scenes == 4 and pooled.mean == pytest.approx((0.5 + 0 - 1 + 0) / 4)
+    assert (pooled.wins, pooled.losses) == (1, 1)

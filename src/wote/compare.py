@@ -10,7 +10,7 @@ where ``a`` scored higher / lower.
 from __future__ import annotations
 
 import csv
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -73,6 +73,18 @@ def paired_difference(
         names[0], names[1], metric, float(d.mean()), low, high, level,
         int((d > 0).sum()), int((d < 0).sum()), len(tokens),
     )  # fmt: skip
+
+
+def pooled_difference(
+    pairs: Sequence[tuple[Mapping[str, float], Mapping[str, float]]],
+    names: tuple[str, str] = ("a", "b"),
+    **kwargs,
+) -> PairedDifference:
+    """The paired difference over several runs at once (e.g. training seeds or data seeds): the
+    scene pairs of every ``(a, b)`` run in ``pairs`` together, tokens kept apart per run."""
+    a = {f"{i}/{t}": v for i, (run, _) in enumerate(pairs) for t, v in run.items()}
+    b = {f"{i}/{t}": v for i, (_, run) in enumerate(pairs) for t, v in run.items()}
+    return paired_difference(a, b, names, **kwargs)
 
 
 def read_scene_scores(path: str | Path, metric: str = "pdms") -> dict[str, float]:
