@@ -20,6 +20,7 @@ from wote.benchmark import (
     run_benchmark,
 )
 from wote.cli import build_parser
+from wote.config import to_dict
 from wote.world.generate import DatasetConfig
 from wote.world.sampling import SamplingConfig
 from wote.world.simulate import WorldConfig
@@ -114,6 +115,42 @@ def test_a_changed_model_config_retrains_instead_of_resuming(bench_dir, tmp_path
     assert len(list((folder / "train" / "model_free" / "logs").iterdir())) == 1  # one run's logs
 
 
+def test_a_run_from_before_a_new_default_option_stays_finished(bench_dir, tmp_path):
+    out, _, _ = bench_dir
+    folder = tmp_path / "bench"
+    (folder / "train").mkdir(parents=True)
+    for sub in ("data", "anchors", "labels_8", "cache"):
+        (folder / sub).symlink_to(out / sub)
+    run = folder / "train" / "model_free"
+    shutil.copytree(out / "train" / "model_free", run)
+    done = json.loads((run / "done.json").read_text())
+    done["config"] = to_dict(Benchmark(TINY, folder).train_config("model_free"))  # this folder's
+    del done["config"]["model"]["reward"]["conv_dilation"]  # written before the option existed
+    (run / "done.json").write_text(json.dumps(done))
+    before = {p: p.stat().st_mtime_ns for p in run.rglob("*.ckpt")}
+    ckpt = Benchmark(TINY, folder).ensure_trained("model_free", "model_free")
+    assert ckpt in before and {p: p.stat().st_mtime_ns for p in run.rglob("*.ckpt")} == before
+    done["config"]["model"]["reward"]["no_such_option"] = 1  # a removed option: train again
+    (run / "done.json").write_text(json.dumps(done))
+    Benchmark(TINY, folder).ensure_trained("model_free", "model_free")
+    assert "no_such_option" not in json.loads((run / "done.json").read_text())["config"]
+
+
+def test_regenerated_test_data_makes_the_evaluations_stale(bench_dir, tmp_path):
+    out, _, _ = bench_dir
+    folder = tmp_path / "bench"
+    shutil.copytree(out / "data", folder / "data")  # a copy: the index is touched below
+    shutil.copytree(out / "eval" / "human", folder / "eval" / "human")
+    shutil.copy2(out / "eval" / "pdm_closed_reference.npz", folder / "eval")  # keeps its time
+    bench = Benchmark(TINY, folder)
+    bench.ensure_eval("human", bench.agent_maker("human", {}))
+    assert bench.stages.record["eval/human"]["skipped"]  # up to date: skipped
+    (folder / "data" / "test" / "index.json").touch()  # as if the split was generated again
+    bench = Benchmark(TINY, folder)
+    bench.ensure_eval("human", bench.agent_maker("human", {}))
+    assert {"eval/pdm_closed_reference", "eval/human"} <= bench.stages.ran
+
+
 def test_ablate_generalisation_to_unseen_anchors(bench_dir):
     out, results, _ = bench_dir
     config = AblateConfig(TINY, ("table7_generalization",), unseen_anchors=12)
@@ -133,6 +170,25 @@ def test_ablate_generalisation_to_unseen_anchors(bench_dir):
     for c, row in zip(t7["comparisons"], t7["rows"]):
         assert c["b"] == "wote" and c["mean"] == pytest.approx(row["pdms"] - wote["pdms"])
         assert row["vs_wote"].startswith(f"{100 * c['mean']:+.1f} [")
+
+
+def test_ablate_only_keeps_the_other_tables_while_their_evaluations_hold(bench_dir):
+    out, _, _ = bench_dir
+    t7 = AblateConfig(TINY, ("table7_generalization",), unseen_anchors=12)
+    run_ablations(t7, out)
+    run_ablations(AblateConfig(TINY, ("table3_evaluation",)), out)
+    on_disk = json.loads((out / "ablations.json").read_text())["tables"]
+    assert list(on_disk) == ["table3_evaluation", "table7_generalization"]  # the paper's order
+    assert set(on_disk["table7_generalization"]["evaluations"]) == {
+        "ablate/anchors_seen",
+        "ablate/anchors_unseen_10",
+        "ablate/refined_unseen_10",
+        "wote",
+    }
+    summary = out / "eval" / "ablate" / "anchors_seen" / "summary.json"
+    summary.touch()  # as if that evaluation was redone: the table made from it is stale
+    run_ablations(AblateConfig(TINY, ("table3_evaluation",)), out)
+    assert set(json.loads((out / "ablations.json").read_text())["tables"]) == {"table3_evaluation"}
 
 
 @pytest.mark.slow

@@ -23,12 +23,14 @@ built first where missing); evaluations go to ``DIR/eval/ablate/<variant>``. All
 Every row also gets ``vs_wote``: its paired per-scene PDMS difference to the benchmark's WoTE with a
 95% bootstrap interval, in points (numbers in the table's ``comparisons``; :mod:`wote.compare`).
 
-``DIR/ablations.json`` holds ``tables`` (name -> title, rows) and ``stages``; it is rewritten after
-every table, so an interrupted run keeps the finished ones.
+``DIR/ablations.json`` holds ``tables`` (name -> title, rows, the evaluations read) and ``stages``;
+it is rewritten after every table, so an interrupted run keeps the finished ones, and a run of some
+tables (``--only``) keeps the others while their evaluations are unchanged.
 """
 
 from __future__ import annotations
 
+import json
 import statistics
 import time
 from collections.abc import Callable
@@ -97,6 +99,12 @@ class Ablations:
         self.bench = Benchmark(config.benchmark, out_dir)
         self.bench.ensure_data()
         self.bench.references()
+        self.used: dict[str, int] = {}  # evaluations read since the last reset: name -> mtime_ns
+
+    def _eval(self, name: str, make: Callable, meta: dict | None, ckpt: Path) -> dict:
+        summary = self.bench.ensure_eval(name, make, meta, ckpt)
+        self.used[name] = (self.bench.layout.eval(name) / "summary.json").stat().st_mtime_ns
+        return summary
 
     def trained(self, agent: str) -> Path:
         return self.bench.ensure_trained(agent, agent)
@@ -105,11 +113,11 @@ class Ablations:
         """A row of the benchmark itself (trained and evaluated as ``wote benchmark`` does)."""
         ckpts = {agent: self.trained(agent)}
         make = self.bench.agent_maker(agent, ckpts)
-        summary = self.bench.ensure_eval(agent, make, None, ckpts[agent])
+        summary = self._eval(agent, make, None, ckpts[agent])
         return {**labels, **result_row(agent, summary)}
 
     def variant_row(self, name: str, ckpt: Path, make: Callable, **labels) -> dict:
-        summary = self.bench.ensure_eval(f"ablate/{name}", make, {"variant": labels}, ckpt)
+        summary = self._eval(f"ablate/{name}", make, {"variant": labels}, ckpt)
         return {**labels, **result_row(name, summary)}
 
     # ------------------------------------------------------------------ the tables
@@ -212,13 +220,28 @@ def _print(name: str, table: dict) -> None:
     print(format_table(printable, label="variant", extra=tuple(keys)))
 
 
+def _still_valid(bench: Benchmark, table: dict) -> bool:
+    """Whether every evaluation a table was made from is unchanged (none redone since)."""
+    summary = lambda name: bench.layout.eval(name) / "summary.json"  # noqa: E731
+    used = table.get("evaluations") or {}
+    return bool(used) and all(
+        summary(n).exists() and summary(n).stat().st_mtime_ns == t for n, t in used.items()
+    )
+
+
 def run_ablations(config: AblateConfig, out_dir: str | Path, echo: bool = False) -> dict:
-    """Run the chosen ablations; writes and returns ``DIR/ablations.json``."""
+    """Run the chosen ablations; writes and returns ``DIR/ablations.json``. Tables of an earlier
+    run that are not rerun are kept while the evaluations they were made from are unchanged."""
     ab = Ablations(config, out_dir)
     path = ab.bench.layout.root / "ablations.json"
-    tables: dict[str, dict] = {}
+    old = json.loads(path.read_text()).get("tables", {}) if path.exists() else {}
+    tables = {k: t for k, t in old.items() if k not in config.ablations
+              and k in ABLATIONS and _still_valid(ab.bench, t)}  # fmt: skip
     for name in config.ablations:
-        tables[name] = add_comparisons(ab.bench, getattr(ab, name)())
+        ab.used = {}
+        table = add_comparisons(ab.bench, getattr(ab, name)())
+        tables[name] = {**table, "evaluations": ab.used}
+        tables = {k: tables[k] for k in ABLATIONS if k in tables}
         result = {"tables": tables, "stages": ab.bench.stages.as_list()}
         write_json_atomic(path, result)
         if echo:

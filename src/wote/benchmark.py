@@ -37,8 +37,8 @@ from typing import Any
 
 import numpy as np
 
-from wote.benchmark_layout import Layout, Stages
-from wote.config import apply_overrides, load_config, save_config, to_dict
+from wote.benchmark_layout import Layout, Stages, newer_than
+from wote.config import apply_overrides, as_current, load_config, save_config, to_dict
 from wote.evaluate import EvalConfig, evaluate_planner, pdm_closed_reference
 from wote.io import write_json_atomic, write_npz_atomic, write_text_atomic
 from wote.types import PLAN_DT_S, Scene, Trajectory, ValidationError
@@ -134,7 +134,8 @@ class Benchmark:
         path, c = self.layout.anchors(n, tag), self.config
 
         def done() -> bool:
-            return path.exists() and len(load_anchors(path)) == n
+            fresh = newer_than(path, self.layout.data_index("train"))
+            return fresh and len(load_anchors(path)) == n
 
         def build() -> None:
             anchors = build_anchors(self.layout.data("train"), n, c.seed if seed is None else seed,
@@ -171,8 +172,12 @@ class Benchmark:
                 manifest = json.loads((out / "manifest.json").read_text())
             except (OSError, ValueError):
                 return False
-            return manifest.get("complete") and manifest["anchors_hash"] == load_anchors(
-                anchors).hash  # fmt: skip
+            inputs = (anchors, self.layout.data_index("train"), self.layout.data_index("val"))
+            return (
+                manifest.get("complete")
+                and manifest["anchors_hash"] == load_anchors(anchors).hash
+                and newer_than(out / "manifest.json", *inputs)
+            )
 
         self.stages.run(f"labels/{n}", done, lambda: score_anchors(
             self.label_sources(), anchors, out, c.workers, progress=c.progress))  # fmt: skip
@@ -215,10 +220,13 @@ class Benchmark:
 
         def done() -> bool:
             info = finished()
+            inputs = [self.layout.data_index("train"), self.layout.data_index("val")]
+            if config.data.anchor_scores:
+                inputs.append(Path(config.data.anchor_scores) / "manifest.json")
             return (
                 info is not None
-                and info["config"] == wanted
-                and (out / info["checkpoint"]).exists()
+                and as_current(type(config), info["config"]) == wanted
+                and newer_than(out / info["checkpoint"], *inputs)
             )
 
         def fit() -> None:
@@ -258,7 +266,7 @@ class Benchmark:
             write_npz_atomic(path, tokens=np.array([s.token for s in scenes]), poses=poses)
 
         def done() -> bool:
-            if not path.exists():
+            if not newer_than(path, self.layout.data_index("test")):
                 return False
             with np.load(path) as z:
                 return z["tokens"].tolist() == [s.token for s in scenes]
@@ -283,10 +291,8 @@ class Benchmark:
         out, config = self.layout.eval(name), self.config.evaluation
 
         def done() -> bool:
-            summary = out / "summary.json"
-            if not summary.exists():
-                return False
-            return checkpoint is None or summary.stat().st_mtime_ns >= checkpoint.stat().st_mtime_ns
+            inputs = [self.layout.data_index("test"), self.layout.eval("pdm_closed_reference.npz")]
+            return newer_than(out / "summary.json", *inputs, *([checkpoint] if checkpoint else []))
 
         def run() -> None:
             table = evaluate_planner(

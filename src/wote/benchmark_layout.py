@@ -16,6 +16,15 @@ from typing import Any
 from wote.io import write_json_atomic
 
 
+def newer_than(path: Path, *inputs: Path) -> bool:
+    """Make's rule: ``path`` exists and was written no earlier than each input that exists (a
+    regenerated dataset makes its anchors, labels, checkpoints and evaluations stale)."""
+    if not path.exists():
+        return False
+    made = path.stat().st_mtime_ns
+    return all(made >= p.stat().st_mtime_ns for p in inputs if p.exists())
+
+
 class Stages:
     """Wall time per stage, kept in ``DIR/stages.json`` so a re-run still reports how long the
     work took (``seconds``) and marks what it skipped (``skipped``)."""
@@ -60,6 +69,10 @@ class Layout:
 
     def data(self, split: str) -> Path:
         return self.root / "data" / split
+
+    def data_index(self, split: str) -> Path:
+        """Written last by the data generator: its time is the split's."""
+        return self.data(split) / "index.json"
 
     def anchors(self, n: int, tag: str = "") -> Path:
         return self.root / "anchors" / f"anchors_{n}{tag}.npz"

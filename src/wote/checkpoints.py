@@ -18,7 +18,7 @@ import torch
 from torch import Tensor
 
 from wote.anchors import Anchors
-from wote.config import ConfigError, to_dict
+from wote.config import ConfigError, as_current, to_dict
 from wote.data.training import make_spec
 from wote.data.training_cache import decode_inputs, scene_inputs
 from wote.types import PLAN_DT_S, Scene, Trajectory, ValidationError
@@ -53,7 +53,7 @@ def _differences(a, b, prefix: str = "") -> list[str]:
 def check_resume(ckpt: dict, config, anchors: Anchors | None, path: Path) -> None:
     """Refuse to resume a checkpoint of another agent, model, loss or anchors; warn about other
     changed fields (e.g. more epochs, a moved dataset). ``config`` is a TrainConfig."""
-    old = ckpt["wote"]["config"]
+    old = as_current(type(config), ckpt["wote"]["config"]) or ckpt["wote"]["config"]
     new = to_dict(config)
     fatal = [d for k in ("agent", "model", "loss", "ego_mlp") for d in _differences(
         {k: old.get(k)}, {k: new[k]})]  # fmt: skip

@@ -370,7 +370,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("ablate", help="the paper's Tables 3-7 on the benchmark's data")
     _add_benchmark_args(p, "runs/benchmark")
     p.add_argument("--only", nargs="+", metavar="ABLATION",
-                   help="run these ablations only (default: all)")  # fmt: skip
+                   help="run these ablations only (default: all); the others' tables are kept "
+                        "while their evaluations are unchanged")  # fmt: skip
     p.set_defaults(func=cmd_ablate)
     return parser
 

@@ -94,6 +94,16 @@ def from_dict(cls: type[T], data: dict, where: str = "") -> T:
     return cls(**kwargs)
 
 
+def as_current(cls: type, data: dict) -> dict | None:
+    """A stored ``to_dict`` of ``cls`` as the current code reads it: fields added since it was
+    written get their defaults, so a new option at its default leaves old runs valid. ``None``
+    when it no longer loads (a field was removed or renamed)."""
+    try:
+        return to_dict(from_dict(cls, data))
+    except (ConfigError, TypeError, ValueError):
+        return None
+
+
 def apply_overrides(data: dict, overrides: list[str]) -> dict:
     """Apply ``a.b.c=value`` overrides (values parsed as YAML) to a copy of a nested dict."""
     out = yaml.safe_load(yaml.safe_dump(data))

@@ -2,7 +2,15 @@ from dataclasses import dataclass, field
 
 import pytest
 
-from wote.config import ConfigError, apply_overrides, from_dict, load_config, save_config, to_dict
+from wote.config import (
+    ConfigError,
+    apply_overrides,
+    as_current,
+    from_dict,
+    load_config,
+    save_config,
+    to_dict,
+)
 
 
 @dataclass(frozen=True)
@@ -67,3 +75,10 @@ def test_save_is_loadable(tmp_path):
     cfg = Outer(Inner(0.3), True)
     save_config(cfg, tmp_path / "c.yaml")
     assert load_config(Outer, tmp_path / "c.yaml") == cfg
+
+
+def test_as_current_fills_new_defaults_and_refuses_removed_fields():
+    old = to_dict(Outer(count=7))
+    del old["inner"]["name"], old["maybe"]  # written before these fields existed
+    assert as_current(Outer, old) == to_dict(Outer(count=7))
+    assert as_current(Outer, {**old, "gone": 1}) is None

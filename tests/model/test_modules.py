@@ -103,6 +103,20 @@ def test_reward_model_shapes():
     assert rm.conv[0].in_channels == 48  # (K + 1) c
 
 
+@pytest.mark.parametrize("dilation, reaches", [(1, False), (2, True)])
+def test_reward_conv_dilation_sets_the_receptive_field(dilation, reaches):
+    torch.manual_seed(0)
+    rm = RewardModel(RewardConfig(head_hidden=8, conv_dilation=dilation), 4, 1, (8, 8)).eval()
+    convs = rm.conv[:-1]  # without the global pooling
+    x = torch.randn(1, 4, 8, 8)
+    y = x.clone()
+    y[..., 0, 0] += 10.0  # a corner cell, 4 cells (diagonally) from the ego cell (4, 4)
+    changed = (convs(x) - convs(y)).abs()[0, :, 4, 4].max() > 0
+    assert bool(changed) == reaches
+    with pytest.raises(ValueError, match="conv_dilation"):
+        RewardModel(RewardConfig(conv_dilation=0), 4, 1, (8, 8))
+
+
 def test_final_reward_hand_computed():
     im = torch.tensor([[0.0, math.log(3.0)]])  # softmax -> (0.25, 0.75)
     p = torch.tensor([0.9, 0.8, 0.7, 0.6, 0.5])  # NC, DAC, EP, TTC, comfort

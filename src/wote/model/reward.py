@@ -35,6 +35,9 @@ NC, DAC, EP, TTC, COMFORT = range(5)
 @dataclass(frozen=True)
 class RewardConfig:
     head_hidden: int = 128
+    # dilation of both 3 x 3 convolutions: 1 (the paper's) sees 5 x 5 tokens around each cell, 2
+    # sees 9 x 9 (on an 8 x 8 grid, the whole map from the ego cells)
+    conv_dilation: int = 1
     # (w0 imitation, w1 NC, w2 DAC, w3 weighted TTC/comfort/EP term), Eq. 4
     weights: tuple[float, float, float, float] = (0.1, 0.5, 0.5, 1.0)
 
@@ -47,12 +50,14 @@ class RewardModel(nn.Module):
     ):
         super().__init__()
         self.tokens_hw = tokens_hw
-        c = d_model
+        c, d = d_model, cfg.conv_dilation
+        if d < 1:
+            raise ValueError(f"RewardConfig.conv_dilation must be >= 1, got {d}")
         self.conv = nn.Sequential(
-            nn.Conv2d(num_states * c, c, 3, 1, 1),
+            nn.Conv2d(num_states * c, c, 3, 1, padding=d, dilation=d),
             nn.BatchNorm2d(c),
             nn.ReLU(True),
-            nn.Conv2d(c, c, 3, 1, 1),
+            nn.Conv2d(c, c, 3, 1, padding=d, dilation=d),
             nn.BatchNorm2d(c),
             nn.ReLU(True),
             nn.AdaptiveAvgPool2d(1),
