@@ -1,6 +1,6 @@
 # CPU preset: a tiny WoTE that trains in minutes on a few-core CPU (wote.train.TrainConfig).
 # Required at run time: data.dataset and data.anchors (or data.anchor_scores), e.g.
-#   train(load_config(TrainConfig, "configs/cpu.yaml", ["data.dataset=...", "data.anchors=..."]), out)
+#   wote train --config configs/cpu.yaml --out runs/wote --set data.dataset=... --set data.anchors=...
 # Inputs: camera 3 x 64 x 256, LiDAR 2 sweeps x 128 x 128 (0.5 m cells), BEV targets 64 x 128
 # (0.5 m, the same 32 m x 64 m area as the paper's 128 x 256); 64-256 anchors, 32 scored per sample.
 # The BEV state keeps the paper's 8 x 8 token grid (8 m cells): the LiDAR branch's last stage has

@@ -208,3 +208,23 @@ def test_presets_load_and_are_consistent(preset):
         assert cfg.trainer.batch_size * cfg.trainer.devices == 128
         assert cfg.trainer.strategy == "ddp" and cfg.optim.lr == 1e-4 and cfg.model.d_model == 256
         assert cfg.data.features.camera.height_px == 256 and cfg.data.features.pixels_per_m == 4
+
+
+def test_wote_train_command_trains_resumes_and_feeds_wote_eval(tiny, tmp_path, capsys):
+    from wote.cli import main
+    from wote.config import save_config
+
+    save_config(replace(tiny, data=replace(tiny.data, val_dataset="")), tmp_path / "tiny.yaml")
+    run = ["train", "--agent", "ego_mlp", "--config", str(tmp_path / "tiny.yaml")]
+    assert main([*run, "--out", str(tmp_path / "m")]) == 0
+    assert "trained ego_mlp" in capsys.readouterr().out
+    first = torch.load(tmp_path / "m" / "last.ckpt", weights_only=True)
+    assert main([*run, "--out", str(tmp_path / "m"), "--set", "trainer.max_epochs=2"]) == 0
+    resumed = torch.load(tmp_path / "m" / "last.ckpt", weights_only=True)
+    assert (first["epoch"], resumed["epoch"]) == (0, 1)  # the second run went on from the first
+    ckpt = tmp_path / "m" / "best.ckpt"
+    data = ["--data", tiny.data.dataset, "--out", str(tmp_path / "eval"), "--no-progress"]
+    assert main(["eval", "--agent", "ego_mlp", "--checkpoint", str(ckpt), *data]) == 0
+    assert (tmp_path / "eval" / "summary.json").exists()
+    assert main([*run, "--out", str(tmp_path / "x"), "--set", "trainer.max_epochs=0"]) == 2
+    assert "max_epochs" in capsys.readouterr().err  # a bad config is a named error

@@ -204,6 +204,16 @@ def cmd_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_train(args: argparse.Namespace) -> int:
+    from wote.train import TrainConfig, train
+
+    agent = [f"agent={args.agent}"] if args.agent else []
+    config = load_config(TrainConfig, args.config, [*agent, *args.overrides])
+    best = train(config, args.out, resume=not args.fresh)
+    print(f"trained {config.agent}: {best} (curves in {args.out / 'curves.png'})")
+    return 0
+
+
 def _add_benchmark_args(p: argparse.ArgumentParser, out: str) -> None:
     p.add_argument("--out", type=Path, default=Path(out))
     p.add_argument("--seed", type=int, help="seeds the data, anchors and training (default 0)")
@@ -359,6 +369,13 @@ def build_parser() -> argparse.ArgumentParser:
     _add_parallel_args(p)
     _add_config_args(p)
     p.set_defaults(func=cmd_score_anchors)
+
+    p = sub.add_parser("train", help="train an agent (Lightning; re-running resumes)")
+    p.add_argument("--agent", help="wote, model_free, transfuser or ego_mlp (default: config's)")
+    p.add_argument("--out", type=Path, required=True, help="checkpoints, config, logs, curves")
+    p.add_argument("--fresh", action="store_true", help="start afresh instead of resuming")
+    _add_config_args(p)
+    p.set_defaults(func=cmd_train)
 
     p = sub.add_parser(
         "benchmark",

@@ -145,6 +145,8 @@ def check_config(config: TrainConfig) -> None:
     m, d, errors = config.model, config.data, []
     if config.agent not in AGENTS:
         errors.append(f"agent: {config.agent!r} is not one of {AGENTS}")
+    if config.trainer.max_epochs < 1:
+        errors.append(f"trainer.max_epochs={config.trainer.max_epochs}: train at least 1 epoch")
     enc, bev = m.encoder, d.targets.bev
     inputs = model_inputs(config) if config.agent in AGENTS else ()
     lidar = {"transfuser": enc.transfuser.lidar_channels, "lidar": enc.lidar.lidar_channels}
