@@ -3,6 +3,8 @@
 Each pair is ``A_DIR:B_DIR``, two evaluation folders (``DIR/eval/<agent>`` of ``wote benchmark``
 or ``wote eval --out``) scored on the same test scenes; the scene pairs of all of them are pooled
 and one BCa bootstrap interval of the mean difference is printed (:mod:`wote.evaluation.compare`).
+``--subscores`` adds the same for NC, DAC, EP, TTC and comfort; ``--index`` (the test splits'
+``index.json`` files) adds one line per scene family.
 
     python benchmarks/pooled_comparison.py --names wote model_free \\
         runs/benchmark/eval/wote:runs/benchmark/eval/model_free \\
@@ -12,9 +14,12 @@ and one BCa bootstrap interval of the mean difference is printed (:mod:`wote.eva
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 from wote.evaluation.compare import pooled_difference, read_scene_scores
+
+SUBSCORES = ("nc", "dac", "ep", "ttc", "comfort")
 
 
 def main() -> None:
@@ -22,15 +27,35 @@ def main() -> None:
     parser.add_argument("pairs", nargs="+", metavar="A_DIR:B_DIR")
     parser.add_argument("--names", nargs=2, default=("a", "b"), metavar=("A", "B"))
     parser.add_argument("--seed", type=int, default=0, help="bootstrap seed")
+    parser.add_argument("--subscores", action="store_true", help="also NC, DAC, EP, TTC, C")
+    parser.add_argument("--index", nargs="*", type=Path, default=[], help="index.json files")
     args = parser.parse_args()
-    scores = []
+    dirs = []
     for pair in args.pairs:
         a, sep, b = pair.partition(":")
         if not sep:
             parser.error(f"{pair!r}: expected A_DIR:B_DIR")
-        scores.append(tuple(read_scene_scores(Path(d) / "scores.csv") for d in (a, b)))
-    names = (f"{args.names[0]} ({len(scores)} runs)", args.names[1])
-    print(pooled_difference(scores, names, seed=args.seed).describe())
+        dirs.append((Path(a), Path(b)))
+
+    def pooled(metric: str, keep=lambda token: True) -> str:
+        scores = [
+            tuple(
+                {t: v for t, v in read_scene_scores(d / "scores.csv", metric).items() if keep(t)}
+                for d in pair
+            )
+            for pair in dirs
+        ]
+        names = (f"{args.names[0]} ({len(scores)} runs)", args.names[1])
+        return pooled_difference(scores, names, metric=metric, seed=args.seed).describe()
+
+    print(pooled("pdms"))
+    for metric in SUBSCORES if args.subscores else ():
+        print(pooled(metric))
+    family = {
+        s["token"]: s["family"] for p in args.index for s in json.loads(p.read_text())["scenes"]
+    }
+    for name in sorted(set(family.values())):
+        print(f"family {name}: {pooled('pdms', lambda t, n=name: family.get(t) == n)}")
 
 
 if __name__ == "__main__":

@@ -6,9 +6,14 @@ benchmark:
   scenes_val: 192
   closed_loop: false
   progress: false
-# issue 13 item 3: class-weighted BEV focal loss, the world model told the simulated ego pose
+  # issue 13 item 3, for every arm alike (the BEV loss shapes the encoder that all arms share):
+  # the class-weighted BEV focal loss and the learned-upsampling decoder, without which the
+  # decoders of this preset draw road and background only
+  train_overrides:
+    - "loss.bev_class_weights=[1, 1, 1, 1, 5, 10, 10, 20]"
+    - "model.bev_decoder.upsample=learned"
+# issue 13 item 3: the world model told the simulated ego pose
 wote_overrides:
-  - "loss.bev_class_weights=[1, 1, 1, 1, 5, 10, 10, 20]"
   - "model.world_model.ego_pose=simulated"
 conv_dilations: [1, 2]
 bev_weights: [10.0, 2.0]

@@ -13,7 +13,13 @@ from wote.model.backbones import (
     BEVStateEncoder,
     LiDAREncoderConfig,
 )
-from wote.model.bev_decoder import BEVDecoderConfig, BEVSemanticDecoder, crop_slices
+from wote.model.bev_decoder import (
+    BEVDecoderConfig,
+    BEVSemanticDecoder,
+    crop_slices,
+    token_window,
+    upsample_stages,
+)
 from wote.model.reward import RewardConfig, RewardModel, final_reward
 from wote.model.trajectory import TrajectoryConfig, TrajectoryEncoder, TrajectoryRefinement
 from wote.model.world_model import BEVWorldModel, WorldModelConfig, splat_weights
@@ -139,6 +145,63 @@ def test_bev_decoder_shapes_and_crop():
     )
     with pytest.raises(ValueError, match="not inside"):
         BEVSemanticDecoder(cfg, 16, (2, 2), (0.0, 16.0, -32.0, 32.0))
+
+
+def test_learned_decoder_window_stages_and_shape():
+    extent, target = (-32.0, 32.0, -32.0, 32.0), (0.0, 32.0, -32.0, 32.0)
+    # rows 4..7 cover x in [0, 32); one token of context behind: rows 3..7
+    assert token_window((8, 8), extent, target) == (
+        (slice(3, 8), slice(0, 8)),
+        (-8.0, 32.0, -32.0, 32.0),
+    )
+    assert upsample_stages(8.0, 0.5) == 4
+    assert upsample_stages(8.0, 0.3) == 5
+    assert upsample_stages(0.5, 0.5) == 0
+    cfg = BEVDecoderConfig(output_size=(64, 128), hidden=8, upsample="learned")
+    dec = BEVSemanticDecoder(cfg, 16, (8, 8), extent)
+    assert dec(torch.randn(2, 64, 16)).shape == (2, 8, 64, 128)
+    with pytest.raises(ValueError, match="upsample"):
+        BEVDecoderConfig(upsample="nearest")
+
+
+def test_learned_decoder_is_local():
+    """A token decodes its own patch: changing it changes pixels within the receptive field
+    (8 m beyond its 8 m cell here) and nowhere else; a token behind the window changes nothing."""
+    torch.manual_seed(0)
+    cfg = BEVDecoderConfig(output_size=(64, 128), hidden=8, upsample="learned")
+    dec = BEVSemanticDecoder(cfg, 16, (8, 8), (-32.0, 32.0, -32.0, 32.0)).eval()
+    tokens = torch.randn(1, 64, 16)
+    base = dec(tokens)
+    bumped = tokens.clone()
+    bumped[0, 6 * 8 + 3] += 5.0  # token row 6, col 3: x in [16, 24), y in [-8, 0) m
+    changed = (dec(bumped) - base).abs().amax(dim=(0, 1)) > 1e-6  # (64, 128), 0.5 m pixels
+    rows, cols = changed.nonzero(as_tuple=True)
+    assert changed[32:48, 48:64].any()  # inside the cell
+    assert rows.min() >= (16 - 8) * 2 and rows.max() < (24 + 8) * 2
+    assert cols.min() >= (-8 - 8 + 32) * 2 and cols.max() < (0 + 8 + 32) * 2
+    behind = tokens.clone()
+    behind[0, 0:8] += 5.0  # token row 0: x in [-32, -24) m, outside the window
+    assert torch.equal(dec(behind), base)
+
+
+def test_learned_decoder_can_draw_a_car():
+    """Fitted to one map, the learned decoder draws a 2 m x 4.5 m box from a single 8 m token."""
+    torch.manual_seed(0)
+    cfg = BEVDecoderConfig(
+        output_size=(16, 32), hidden=8, upsample="learned", target_extent_m=(0.0, 8.0, -8.0, 8.0)
+    )
+    dec = BEVSemanticDecoder(cfg, 16, (2, 2), (-8.0, 8.0, -8.0, 8.0))
+    tokens = torch.randn(1, 4, 16, requires_grad=True)
+    target = torch.zeros(1, 16, 32, dtype=torch.long)
+    target[0, 3:12, 20:24] = 5  # a vehicle: 4.5 m x 2 m at 0.5 m pixels
+    opt = torch.optim.Adam([*dec.parameters(), tokens], lr=1e-2)
+    for _ in range(300):
+        opt.zero_grad()
+        torch.nn.functional.cross_entropy(dec(tokens), target).backward()
+        opt.step()
+    pred = dec(tokens).argmax(1)
+    car, hit = target == 5, pred == 5
+    assert (car & hit).sum() / (car | hit).sum() > 0.8
 
 
 def test_transfuser_with_different_branch_widths(kit):

@@ -101,6 +101,21 @@ def test_other_encoders_and_steps(kit, anchors):
     assert torch.isfinite(wote_loss(out, kit.targets(anchors, steps=1))["total"])
 
 
+def test_learned_decoder_decodes_current_and_futures(kit, anchors):
+    torch.manual_seed(0)
+    cfg = kit.config()
+    cfg = replace(cfg, bev_decoder=replace(cfg.bev_decoder, upsample="learned"))
+    model = WoTE(cfg, anchors).train()
+    targets = kit.targets(anchors)
+    out = model(kit.features(), targets)
+    assert out.bev_logits.shape[-2:] == targets["bev_semantic"].shape[-2:]
+    assert out.future_bev_logits.shape[-2:] == targets["bev_semantic"].shape[-2:]
+    terms = wote_loss(out, targets)
+    terms["total"].backward()
+    assert model.bev_decoder.learned.layers[0].weight.grad is not None
+    assert model.world_model.transformer.layers[0].linear1.weight.grad.abs().sum() > 0
+
+
 def test_one_batch_overfit(kit, anchors):
     torch.manual_seed(0)
     model = WoTE(kit.config(train_num_anchors=0), anchors).train()

@@ -12,10 +12,19 @@ feature extent (x in [-32, 32] m) onto the front-only target (x in [0, 32) m). H
 map, which covers the encoder's extent, is cropped to the target extent before the head, so every
 output pixel is decoded from features at its own location. With ``crop_to_target=False`` the map is
 stretched as the authors do.
+
+``upsample = "learned"`` (not the authors'): the authors' decoder interpolates the 8 x 8 token grid
+bilinearly, so at the CPU preset's 16 x 16 intermediate map a pixel is 4 m, larger than a car's
+width, and the decoder of that preset draws road and background only (vehicle, pedestrian and ego
+IoU 0.00 on the current map as on the futures, issue 13). The learned mode crops the token grid to
+the target extent (plus one token of context), then doubles the resolution with transposed
+convolutions (stride 2, each followed by a 3 x 3 convolution) until a pixel is no larger than a
+target pixel, so each token decodes its own sharp patch; then crops exactly to the target.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch.nn.functional as F
@@ -32,6 +41,11 @@ class BEVDecoderConfig:
     intermediate_size: tuple[int, int] = (64, 64)  # over the encoder's extent
     crop_to_target: bool = True
     target_extent_m: tuple[float, float, float, float] = (0.0, 32.0, -32.0, 32.0)
+    upsample: str = "bilinear"  # "bilinear" (the authors') | "learned" (transposed convolutions)
+
+    def __post_init__(self) -> None:
+        if self.upsample not in ("bilinear", "learned"):
+            raise ValueError(f"bev_decoder.upsample: {self.upsample!r} not bilinear | learned")
 
 
 def crop_slices(
@@ -52,8 +66,69 @@ def crop_slices(
     return out[0], out[1]
 
 
+def token_window(
+    tokens_hw: tuple[int, int],
+    extent: tuple[float, ...],
+    target: tuple[float, ...],
+    margin: int = 1,
+) -> tuple[tuple[slice, slice], tuple[float, float, float, float]]:
+    """The token rows / columns that cover ``target`` plus ``margin`` tokens of context (inside
+    the grid), and the metric extent (x0, x1, y0, y1) of that window."""
+    crop_slices(tokens_hw, extent, target)  # raises if the target is not inside the extent
+    slices, window = [], []
+    for axis, n in enumerate(tokens_hw):
+        lo, hi = extent[2 * axis], extent[2 * axis + 1]
+        cell = (hi - lo) / n
+        a = max(math.floor((target[2 * axis] - lo) / cell + 1e-9) - margin, 0)
+        b = min(math.ceil((target[2 * axis + 1] - lo) / cell - 1e-9) + margin, n)
+        slices.append(slice(a, b))
+        window += [lo + a * cell, lo + b * cell]
+    return (slices[0], slices[1]), (window[0], window[1], window[2], window[3])
+
+
+def upsample_stages(cell_m: float, pixel_m: float) -> int:
+    """How many resolution doublings take a token cell of ``cell_m`` to <= ``pixel_m``."""
+    return max(math.ceil(math.log2(cell_m / pixel_m) - 1e-9), 0)
+
+
+class LearnedUpsampler(nn.Module):
+    """Token grid (B, c, h', w') over ``window`` -> features (B, hid, H_t, W_t) over the target:
+    ``stages`` x (ConvTranspose 2x2 stride 2 + ReLU + 3x3 conv + ReLU), widths halving from
+    c / 2 down to ``hid``, then the exact crop to the target extent."""
+
+    def __init__(
+        self,
+        d_model: int,
+        hid: int,
+        stages: int,
+        grid_hw: tuple[int, int],
+        window: tuple[float, float, float, float],
+        target: tuple[float, float, float, float],
+    ):
+        super().__init__()
+        layers: list[nn.Module] = []
+        width = d_model
+        for i in range(stages):
+            out = max(hid, d_model >> (i + 1))
+            layers += [
+                nn.ConvTranspose2d(width, out, 2, stride=2),
+                nn.ReLU(True),
+                nn.Conv2d(out, out, 3, 1, 1),
+                nn.ReLU(True),
+            ]
+            width = out
+        layers.append(nn.Conv2d(width, hid, 1))
+        self.layers = nn.Sequential(*layers)
+        size = (grid_hw[0] << stages, grid_hw[1] << stages)
+        self.crop = crop_slices(size, window, target)
+
+    def forward(self, grid: Tensor) -> Tensor:
+        return self.layers(grid)[:, :, self.crop[0], self.crop[1]]
+
+
 class BEVSemanticDecoder(nn.Module):
-    """BEV tokens (B, h*w, c) -> semantic logits (B, L, H, W)."""
+    """BEV tokens (B, h*w, c) -> semantic logits (B, L, H, W) (``cfg.upsample``: bilinear as
+    the authors, or learned)."""
 
     def __init__(
         self,
@@ -63,22 +138,46 @@ class BEVSemanticDecoder(nn.Module):
         extent_m: tuple[float, float, float, float],
     ):
         super().__init__()
-        self.cfg, self.tokens_hw = cfg, tokens_hw
-        self.crop = (
-            crop_slices(cfg.intermediate_size, extent_m, cfg.target_extent_m)
-            if cfg.crop_to_target
-            else (slice(None), slice(None))
-        )
-        hid = cfg.hidden
-        self.bev_upscale = nn.Conv2d(d_model, 2 * d_model, 1)
-        self.reduce = nn.Sequential(nn.Conv2d(2 * d_model, hid, 1), nn.ReLU(True))
-        self.up1 = nn.Sequential(nn.Conv2d(hid, hid, 3, 1, 1), nn.ReLU(True))
-        self.up2 = nn.Sequential(nn.Conv2d(hid, hid, 3, 1, 1), nn.ReLU(True))
+        self.cfg, self.tokens_hw, hid = cfg, tokens_hw, cfg.hidden
+        self.learned: LearnedUpsampler | None = None
+        if cfg.upsample == "learned":
+            self.window, window_m = token_window(tokens_hw, extent_m, cfg.target_extent_m)
+            grid_hw = (
+                self.window[0].stop - self.window[0].start,
+                self.window[1].stop - self.window[1].start,
+            )
+            cell_m = max(  # the coarser axis sets the doublings
+                (extent_m[1] - extent_m[0]) / tokens_hw[0],
+                (extent_m[3] - extent_m[2]) / tokens_hw[1],
+            )
+            target = cfg.target_extent_m
+            pixel_m = min(
+                (target[1] - target[0]) / cfg.output_size[0],
+                (target[3] - target[2]) / cfg.output_size[1],
+            )
+            stages = upsample_stages(cell_m, pixel_m)
+            self.learned = LearnedUpsampler(d_model, hid, stages, grid_hw, window_m, target)
+        else:
+            self.crop = (
+                crop_slices(cfg.intermediate_size, extent_m, cfg.target_extent_m)
+                if cfg.crop_to_target
+                else (slice(None), slice(None))
+            )
+            self.bev_upscale = nn.Conv2d(d_model, 2 * d_model, 1)
+            self.reduce = nn.Sequential(nn.Conv2d(2 * d_model, hid, 1), nn.ReLU(True))
+            self.up1 = nn.Sequential(nn.Conv2d(hid, hid, 3, 1, 1), nn.ReLU(True))
+            self.up2 = nn.Sequential(nn.Conv2d(hid, hid, 3, 1, 1), nn.ReLU(True))
         self.head = nn.Sequential(
             nn.Conv2d(hid, hid, 3, 1, 1), nn.ReLU(True), nn.Conv2d(hid, cfg.num_classes, 1)
         )
 
     def forward(self, tokens: Tensor) -> Tensor:
+        if self.learned is not None:
+            grid = tokens_to_grid(tokens, self.tokens_hw)[:, :, self.window[0], self.window[1]]
+            x = self.head(self.learned(grid))  # (B, L, H_t, W_t) over the target extent
+            if tuple(x.shape[-2:]) == tuple(self.cfg.output_size):
+                return x
+            return F.interpolate(x, self.cfg.output_size, mode="bilinear", align_corners=False)
         x = self.reduce(self.bev_upscale(tokens_to_grid(tokens, self.tokens_hw)))  # (B, hid, h, w)
         x = self.up1(F.interpolate(x, scale_factor=2.0, mode="bilinear", align_corners=False))
         x = F.interpolate(x, self.cfg.intermediate_size, mode="bilinear", align_corners=False)

@@ -1,0 +1,73 @@
+"""Per-class IoU of a checkpoint's decoded *current* BEV (t0) against the t0 target (issue 13).
+
+The world model can only draw in the future what the BEV decoder can draw at all: this is the
+ceiling of :mod:`wote.experiments.imagination`'s future IoU. Works for every agent with a BEV
+decoder (WoTE, model-free, WoTE-analytic, TransFuser); prints the IoU of vehicle, pedestrian, ego
+and road (pixels pooled over the scenes) and the predicted and target class shares.
+
+    python benchmarks/current_bev_iou.py --checkpoint runs/benchmark/train/model_free/best.ckpt \\
+        --data runs/benchmark/data/val --scenes 96
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from wote.core.observation import observe
+from wote.data.dataset import iter_scenes
+from wote.evaluation.learned import load_agent
+from wote.experiments.imagination import IoUCounter
+from wote.features.bev import BevClass, bev_semantic_map
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--checkpoint", type=Path, required=True)
+    parser.add_argument("--data", type=Path, required=True)
+    parser.add_argument("--scenes", type=int, default=0, help="first N scenes (0 = all)")
+    parser.add_argument("--out", type=Path, help="write the numbers as JSON here")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    agent = load_agent(args.checkpoint)
+    bev = agent.config.data.targets.bev
+    scenes = [s for _, s, _, _ in iter_scenes(args.data)]
+    scenes = scenes[: args.scenes] if args.scenes else scenes
+    counter, n = IoUCounter([0.0]), len(BevClass)
+    shares = np.zeros((2, n))
+    with torch.no_grad():
+        for scene in scenes:
+            logits = agent.run([observe(scene)], None, return_bev=True).bev_logits
+            pred = logits[0].argmax(0).cpu().numpy()
+            target = bev_semantic_map(scene, config=bev)
+            counter.add(pred[None, None], target[None, None])
+            shares += [np.bincount(m.ravel(), minlength=n)[:n] for m in (pred, target)]
+    iou = {c: v["0s"] for c, v in counter.result().items()}
+    shares /= shares.sum(axis=1, keepdims=True)
+    names = [c.name.lower() for c in BevClass]
+    result = {
+        "checkpoint": str(args.checkpoint),
+        "scenes": len(scenes),
+        "iou": iou,
+        "predicted_share": dict(zip(names, shares[0].round(4).tolist())),
+        "target_share": dict(zip(names, shares[1].round(4).tolist())),
+    }
+    print(f"{args.checkpoint} ({len(scenes)} scenes): current-BEV IoU")
+    print("  " + "  ".join(f"{c} {v:.3f}" if v is not None else f"{c} -" for c, v in iou.items()))
+    print(
+        "  predicted share "
+        + " ".join(f"{k} {v:.3f}" for k, v in result["predicted_share"].items())
+    )
+    print(
+        "  target share    " + " ".join(f"{k} {v:.3f}" for k, v in result["target_share"].items())
+    )
+    if args.out:
+        args.out.write_text(json.dumps(result, indent=1))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,97 @@
+"""Evaluate checkpoints on a test split of a data seed that nothing was chosen on (issue 13).
+
+Builds (or reuses) ``OUT/seed<S>``: the test split of data seed ``S`` generated exactly as
+``wote benchmark --seed S`` would (same preset, world and scene count) and its PDM-Closed
+references, then evaluates each ``NAME=AGENT:CHECKPOINT`` on it with the benchmark's evaluation
+config, into ``OUT/seed<S>/eval/NAME`` (skipped when its ``summary.json`` exists). With
+``--iou``, WoTE checkpoints also get ``world_model.json`` there
+(:mod:`wote.experiments.imagination`).
+Pool the results with ``benchmarks/pooled_comparison.py``.
+
+Unlike ``wote powered``, which trains every arm on each test data seed's own train split, the
+checkpoints here come from anywhere (e.g. one benchmark folder's train split): a cheaper design that
+still keeps the test scenes unseen by every choice.
+
+    python benchmarks/unseen_test.py --out runs/unseen --seed 101 \\
+        --benchmark runs/benchmark/benchmark_config.yaml \\
+        wote=wote:runs/benchmark/train/wote/best.ckpt \\
+        model_free=model_free:runs/benchmark/train/model_free/best.ckpt
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import torch
+
+from wote.core.config import load_config, to_dict
+from wote.core.io import write_json_atomic
+from wote.evaluation.agents import make_agent
+from wote.evaluation.learned import load_agent
+from wote.evaluation.loop import evaluate_planner
+from wote.experiments.benchmark import Benchmark, BenchmarkConfig
+from wote.experiments.imagination import world_model_table
+from wote.world.generate import generate_dataset
+
+
+def test_bench(config_path: Path | None, seed: int, out: Path) -> Benchmark:
+    """The benchmark of data seed ``seed`` in ``out / seed<S>`` with its test split built."""
+    overrides = [f"seed={seed}", "progress=false"]
+    config = (
+        load_config(BenchmarkConfig, config_path, overrides)
+        if config_path
+        else BenchmarkConfig(seed=seed, progress=False)
+    )
+    bench = Benchmark(config, out / f"seed{seed}")
+    test = bench.layout.data("test")
+    if not (test / "index.json").exists():
+        generate_dataset(
+            test, "test", config.scenes_test, seed, config.workers, bench.dataset_config()
+        )
+    bench.references()
+    return bench
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("runs", nargs="+", metavar="NAME=AGENT:CHECKPOINT")
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--seed", type=int, required=True, help="the unseen data seed")
+    parser.add_argument(
+        "--benchmark", type=Path, help="a benchmark_config.yaml (default: defaults)"
+    )
+    parser.add_argument("--iou", action="store_true", help="world_model.json for WoTE runs")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    bench = test_bench(args.benchmark, args.seed, args.out)
+    scenes = bench.test_scenes()
+    for run in args.runs:
+        name, _, rest = run.partition("=")
+        agent, sep, ckpt = rest.partition(":")
+        if not (name and sep and ckpt):
+            parser.error(f"{run!r}: expected NAME=AGENT:CHECKPOINT")
+        out = bench.layout.eval(name)
+        if not (out / "summary.json").exists():
+            table = evaluate_planner(
+                [(s.token, s) for s in scenes],
+                make_agent(agent, Path(ckpt)),
+                bench.config.evaluation,
+                bench.references(),
+                allow_missing=True,
+                progress=False,
+                desc=name,
+            )
+            meta = {"config": to_dict(bench.config.evaluation), "data_seed": args.seed}
+            table.write(out, {"agent": agent, "checkpoint": ckpt, **meta})
+        pdms = json.loads((out / "summary.json").read_text())["pdms"]
+        print(f"{name}: PDMS {100 * pdms:.1f} on {len(scenes)} scenes of data seed {args.seed}")
+        if args.iou and agent == "wote" and not (out / "world_model.json").exists():
+            write_json_atomic(
+                out / "world_model.json", world_model_table({"wote": load_agent(ckpt)}, scenes)
+            )
+
+
+if __name__ == "__main__":
+    main()
