@@ -6,6 +6,8 @@ references, then evaluates each ``NAME=AGENT:CHECKPOINT`` on it with the benchma
 config, into ``OUT/seed<S>/eval/NAME`` (skipped when its ``summary.json`` exists). With
 ``--iou``, WoTE checkpoints also get ``world_model.json`` there
 (:mod:`wote.experiments.imagination`).
+``--set KEY=VALUE`` overrides the learned agents' configs at test time (e.g. the paper's Table 4:
+``--set "model.reward.weights=[0, 0.5, 0.5, 1.0]"`` scores with the simulation rewards only).
 Pool the results with ``benchmarks/pooled_comparison.py``.
 
 Unlike ``wote powered``, which trains every arm on each test data seed's own train split, the
@@ -63,6 +65,7 @@ def main() -> None:
         "--benchmark", type=Path, help="a benchmark_config.yaml (default: defaults)"
     )
     parser.add_argument("--iou", action="store_true", help="world_model.json for WoTE runs")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     args = parser.parse_args()
     torch.set_num_threads(1)
     bench = test_bench(args.benchmark, args.seed, args.out)
@@ -76,14 +79,22 @@ def main() -> None:
         if not (out / "summary.json").exists():
             table = evaluate_planner(
                 [(s.token, s) for s in scenes],
-                make_agent(agent, Path(ckpt)),
+                (
+                    load_agent(ckpt, overrides=tuple(args.overrides))
+                    if args.overrides
+                    else make_agent(agent, Path(ckpt))
+                ),
                 bench.config.evaluation,
                 bench.references(),
                 allow_missing=True,
                 progress=False,
                 desc=name,
             )
-            meta = {"config": to_dict(bench.config.evaluation), "data_seed": args.seed}
+            meta = {
+                "config": to_dict(bench.config.evaluation),
+                "data_seed": args.seed,
+                "overrides": args.overrides,
+            }
             table.write(out, {"agent": agent, "checkpoint": ckpt, **meta})
         pdms = json.loads((out / "summary.json").read_text())["pdms"]
         print(f"{name}: PDMS {100 * pdms:.1f} on {len(scenes)} scenes of data seed {args.seed}")
