@@ -116,6 +116,22 @@ def test_learned_decoder_decodes_current_and_futures(kit, anchors):
     assert model.world_model.transformer.layers[0].linear1.weight.grad.abs().sum() > 0
 
 
+def test_separate_future_decoder(kit, anchors):
+    torch.manual_seed(0)
+    shared = WoTE(kit.config(), anchors)
+    model = WoTE(kit.config(future_decoder="separate"), anchors).train()
+    assert shared.future_bev_decoder is None  # the authors' state dict, unchanged
+    assert set(shared.state_dict()) < set(model.state_dict())
+    targets = kit.targets(anchors)
+    out = model(kit.features(), targets)
+    terms = wote_loss(out, targets)
+    terms["future_bev"].backward()  # the futures train their own decoder only
+    assert model.future_bev_decoder.head[-1].weight.grad.abs().sum() > 0
+    assert model.bev_decoder.head[-1].weight.grad is None
+    with pytest.raises(ValueError, match="future_decoder"):
+        WoTE(kit.config(future_decoder="both"), anchors)
+
+
 def test_one_batch_overfit(kit, anchors):
     torch.manual_seed(0)
     model = WoTE(kit.config(train_num_anchors=0), anchors).train()

@@ -5,6 +5,7 @@
     (B_t, a_t^i) -> world model, K recurrent steps -> B_{t+1..t+K}^i, a_{t+1..t+K}^i     (Eq. 2-3)
     reward model -> imitation + NC/DAC/EP/TTC/comfort -> r_final -> argmax               (Eq. 4-5)
     BEV semantic decoder on B_t and on the futures of the supervised subset              (Sec. 3.4)
+    (one decoder for both, as the authors; ``future_decoder='separate'``: one for the futures)
 
 Train vs test (paper Sec. 4.3, wote_spec.md §10): in training the world and reward models score
 the *anchors* (the simulation rewards and future BEV targets exist for the anchors), optionally a
@@ -66,6 +67,10 @@ class WoTEConfig:
     train_num_anchors: int = 0  # anchors scored per sample in training; 0 = all
     eval_trajectories: str = "refined"  # "refined" | "anchors": what is scored at test time
     eval_chunk: int = 0  # > 0: score the test trajectories in chunks of this size (item 4)
+    # "shared": one BEV decoder for the current map and the futures (the authors'); "separate":
+    # the futures get their own decoder of the same config (issue 13: does decoding uncertain
+    # futures keep the shared decoder from drawing vehicles at t0?)
+    future_decoder: str = "shared"
 
 
 @dataclass(frozen=True)
@@ -90,6 +95,8 @@ class WoTEOutput:
 class WoTE(nn.Module):
     def __init__(self, cfg: WoTEConfig, anchors: Tensor):
         super().__init__()
+        if cfg.future_decoder not in ("shared", "separate"):
+            raise ValueError(f"future_decoder: {cfg.future_decoder!r} not shared | separate")
         if cfg.eval_trajectories not in ("refined", "anchors"):
             raise ValueError(
                 f"eval_trajectories: expected 'refined' or 'anchors', got {cfg.eval_trajectories!r}"
@@ -113,6 +120,9 @@ class WoTE(nn.Module):
         num_states = cfg.world_model.num_steps + 1 if cfg.world_model.enabled else 1
         self.reward_model = RewardModel(cfg.reward, c, num_states, hw)
         self.bev_decoder = BEVSemanticDecoder(cfg.bev_decoder, c, hw, extent)
+        self.future_bev_decoder: BEVSemanticDecoder | None = None  # None: the shared one
+        if cfg.future_decoder == "separate":
+            self.future_bev_decoder = BEVSemanticDecoder(cfg.bev_decoder, c, hw, extent)
         self.future_pos_embedding = nn.Parameter(torch.randn(hw[0] * hw[1], c))
 
     def set_anchors(self, anchors: Tensor | np.ndarray) -> None:
@@ -347,7 +357,8 @@ class WoTE(nn.Module):
         k, (bm, hw, c), s = len(futures), futures[0].shape, position.shape[1]
         fut = torch.stack(futures, dim=1).view(b, bm // b, k, hw, c)  # (B, M, K, hw, c)
         fut = fut[torch.arange(b, device=position.device)[:, None], position]  # (B, S, K, hw, c)
-        logits = self.bev_decoder((fut + self.future_pos_embedding).reshape(b * s * k, hw, c))
+        tokens = (fut + self.future_pos_embedding).reshape(b * s * k, hw, c)
+        logits = (self.future_bev_decoder or self.bev_decoder)(tokens)
         return logits.view(b, s, k, *logits.shape[1:])
 
     @staticmethod
