@@ -92,20 +92,31 @@ def upsample_stages(cell_m: float, pixel_m: float) -> int:
 
 
 class LearnedUpsampler(nn.Module):
-    """Token grid (B, c, h', w') over ``window`` -> features (B, hid, H_t, W_t) over the target:
-    ``stages`` x (ConvTranspose 2x2 stride 2 + ReLU + 3x3 conv + ReLU), widths halving from
-    c / 2 down to ``hid``, then the exact crop to the target extent."""
+    """Token grid (B, c, h, w) over ``extent_m`` -> features (B, hid, H_t, W_t) over ``target_m``
+    at ``output_size`` or finer: the :func:`token_window` crop, then ``stages`` x (ConvTranspose
+    2x2 stride 2 + ReLU + 3x3 conv + ReLU), widths halving from c / 2 down to ``hid``, enough
+    stages that a cell is no larger than a target pixel, then the exact crop to the target."""
 
     def __init__(
         self,
         d_model: int,
         hid: int,
-        stages: int,
-        grid_hw: tuple[int, int],
-        window: tuple[float, float, float, float],
-        target: tuple[float, float, float, float],
+        tokens_hw: tuple[int, int],
+        extent_m: tuple[float, float, float, float],
+        target_m: tuple[float, float, float, float],
+        output_size: tuple[int, int],
     ):
         super().__init__()
+        self.window, window_m = token_window(tokens_hw, extent_m, target_m)
+        cell_m = max(  # the coarser axis sets the doublings
+            (extent_m[1] - extent_m[0]) / tokens_hw[0],
+            (extent_m[3] - extent_m[2]) / tokens_hw[1],
+        )
+        pixel_m = min(
+            (target_m[1] - target_m[0]) / output_size[0],
+            (target_m[3] - target_m[2]) / output_size[1],
+        )
+        stages = upsample_stages(cell_m, pixel_m)
         layers: list[nn.Module] = []
         width = d_model
         for i in range(stages):
@@ -119,11 +130,12 @@ class LearnedUpsampler(nn.Module):
             width = out
         layers.append(nn.Conv2d(width, hid, 1))
         self.layers = nn.Sequential(*layers)
-        size = (grid_hw[0] << stages, grid_hw[1] << stages)
-        self.crop = crop_slices(size, window, target)
+        size = tuple((w.stop - w.start) << stages for w in self.window)
+        self.crop = crop_slices(size, window_m, target_m)
 
     def forward(self, grid: Tensor) -> Tensor:
-        return self.layers(grid)[:, :, self.crop[0], self.crop[1]]
+        x = self.layers(grid[:, :, self.window[0], self.window[1]])
+        return x[:, :, self.crop[0], self.crop[1]]
 
 
 class BEVSemanticDecoder(nn.Module):
@@ -141,22 +153,9 @@ class BEVSemanticDecoder(nn.Module):
         self.cfg, self.tokens_hw, hid = cfg, tokens_hw, cfg.hidden
         self.learned: LearnedUpsampler | None = None
         if cfg.upsample == "learned":
-            self.window, window_m = token_window(tokens_hw, extent_m, cfg.target_extent_m)
-            grid_hw = (
-                self.window[0].stop - self.window[0].start,
-                self.window[1].stop - self.window[1].start,
+            self.learned = LearnedUpsampler(
+                d_model, hid, tokens_hw, extent_m, cfg.target_extent_m, cfg.output_size
             )
-            cell_m = max(  # the coarser axis sets the doublings
-                (extent_m[1] - extent_m[0]) / tokens_hw[0],
-                (extent_m[3] - extent_m[2]) / tokens_hw[1],
-            )
-            target = cfg.target_extent_m
-            pixel_m = min(
-                (target[1] - target[0]) / cfg.output_size[0],
-                (target[3] - target[2]) / cfg.output_size[1],
-            )
-            stages = upsample_stages(cell_m, pixel_m)
-            self.learned = LearnedUpsampler(d_model, hid, stages, grid_hw, window_m, target)
         else:
             self.crop = (
                 crop_slices(cfg.intermediate_size, extent_m, cfg.target_extent_m)
@@ -173,8 +172,7 @@ class BEVSemanticDecoder(nn.Module):
 
     def forward(self, tokens: Tensor) -> Tensor:
         if self.learned is not None:
-            grid = tokens_to_grid(tokens, self.tokens_hw)[:, :, self.window[0], self.window[1]]
-            x = self.head(self.learned(grid))  # (B, L, H_t, W_t) over the target extent
+            x = self.head(self.learned(tokens_to_grid(tokens, self.tokens_hw)))  # over the target
             if tuple(x.shape[-2:]) == tuple(self.cfg.output_size):
                 return x
             return F.interpolate(x, self.cfg.output_size, mode="bilinear", align_corners=False)
