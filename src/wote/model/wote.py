@@ -358,7 +358,8 @@ class WoTE(nn.Module):
         fut = torch.stack(futures, dim=1).view(b, bm // b, k, hw, c)  # (B, M, K, hw, c)
         fut = fut[torch.arange(b, device=position.device)[:, None], position]  # (B, S, K, hw, c)
         tokens = (fut + self.future_pos_embedding).reshape(b * s * k, hw, c)
-        logits = (self.future_bev_decoder or self.bev_decoder)(tokens)
+        decoder = self.bev_decoder if self.future_bev_decoder is None else self.future_bev_decoder
+        logits = decoder(tokens)
         return logits.view(b, s, k, *logits.shape[1:])
 
     @staticmethod
