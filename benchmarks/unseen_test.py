@@ -30,16 +30,15 @@ import torch
 
 from wote.core.config import load_config, to_dict
 from wote.core.io import write_json_atomic
-from wote.evaluation.agents import make_agent
 from wote.evaluation.learned import load_agent
 from wote.evaluation.loop import evaluate_planner
 from wote.experiments.benchmark import Benchmark, BenchmarkConfig
 from wote.experiments.imagination import world_model_table
-from wote.world.generate import generate_dataset
 
 
-def test_bench(config_path: Path | None, seed: int, out: Path) -> Benchmark:
-    """The benchmark of data seed ``seed`` in ``out / seed<S>`` with its test split built."""
+def unseen_bench(config_path: Path | None, seed: int, out: Path) -> Benchmark:
+    """The benchmark of data seed ``seed`` in ``out / seed<S>`` with its test split and its
+    PDM-Closed references built (the benchmark's own stages: kept when they match)."""
     overrides = [f"seed={seed}", "progress=false"]
     config = (
         load_config(BenchmarkConfig, config_path, overrides)
@@ -47,11 +46,7 @@ def test_bench(config_path: Path | None, seed: int, out: Path) -> Benchmark:
         else BenchmarkConfig(seed=seed, progress=False)
     )
     bench = Benchmark(config, out / f"seed{seed}")
-    test = bench.layout.data("test")
-    if not (test / "index.json").exists():
-        generate_dataset(
-            test, "test", config.scenes_test, seed, config.workers, bench.dataset_config()
-        )
+    bench.ensure_split("test")
     bench.references()
     return bench
 
@@ -68,7 +63,7 @@ def main() -> None:
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    bench = test_bench(args.benchmark, args.seed, args.out)
+    bench = unseen_bench(args.benchmark, args.seed, args.out)
     scenes = bench.test_scenes()
     for run in args.runs:
         name, _, rest = run.partition("=")
@@ -79,11 +74,7 @@ def main() -> None:
         if not (out / "summary.json").exists():
             table = evaluate_planner(
                 [(s.token, s) for s in scenes],
-                (
-                    load_agent(ckpt, overrides=tuple(args.overrides))
-                    if args.overrides
-                    else make_agent(agent, Path(ckpt))
-                ),
+                load_agent(ckpt, expected_agent=agent, overrides=tuple(args.overrides)),
                 bench.config.evaluation,
                 bench.references(),
                 allow_missing=True,

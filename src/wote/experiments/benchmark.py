@@ -170,31 +170,28 @@ class Benchmark:
 
     # ------------------------------------------------------------------ data, anchors, labels
     def ensure_data(self) -> None:
-        c = self.config
-        sizes = {"train": c.scenes_train, "val": c.scenes_val, "test": c.scenes_test}
         for split in SPLITS:
-            out = self.layout.data(split)
+            self.ensure_split(split)
 
-            def done(out=out, n=sizes[split]) -> bool:
-                try:
-                    index = json.loads((out / "index.json").read_text())
-                except (OSError, ValueError):
-                    return False
-                got = (index.get("num_scenes"), index.get("seed"), index.get("config_hash"))
-                return got == (n, c.seed, config_hash(self.dataset_config()))
+    def ensure_split(self, split: str) -> None:
+        """Generate one split of the data (or keep it when its size, seed and world match)."""
+        c, out = self.config, self.layout.data(split)
+        n = {"train": c.scenes_train, "val": c.scenes_val, "test": c.scenes_test}[split]
 
-            def build(out=out, split=split) -> None:
-                generate_dataset(
-                    out,
-                    split,
-                    sizes[split],
-                    c.seed,
-                    c.workers,
-                    self.dataset_config(),
-                    progress=c.progress,
-                )
+        def done() -> bool:
+            try:
+                index = json.loads((out / "index.json").read_text())
+            except (OSError, ValueError):
+                return False
+            got = (index.get("num_scenes"), index.get("seed"), index.get("config_hash"))
+            return got == (n, c.seed, config_hash(self.dataset_config()))
 
-            self.stages.run(f"data/{split}", done, build)
+        def build() -> None:
+            generate_dataset(
+                out, split, n, c.seed, c.workers, self.dataset_config(), progress=c.progress
+            )
+
+        self.stages.run(f"data/{split}", done, build)
 
     def ensure_anchors(self, n: int, tag: str = "", seed: int | None = None) -> Path:
         path, c = self.layout.anchors(n, tag), self.config
