@@ -38,18 +38,19 @@ def main() -> None:
         dirs.append((Path(a), Path(b)))
 
     def pooled(metric: str, keep=lambda token: True) -> str:
-        scores = [
-            tuple(
-                {t: v for t, v in read_scene_scores(d / "scores.csv", metric).items() if keep(t)}
-                for d in pair
-            )
-            for pair in dirs
+        runs = [
+            tuple({t: v for t, v in run.items() if keep(t)} for run in pair)
+            for pair in scores[metric]
         ]
-        names = (f"{args.names[0]} ({len(scores)} runs)", args.names[1])
-        return pooled_difference(scores, names, metric=metric, seed=args.seed).describe()
+        names = (f"{args.names[0]} ({len(runs)} runs)", args.names[1])
+        return pooled_difference(runs, names, metric=metric, seed=args.seed).describe()
 
-    print(pooled("pdms"))
-    for metric in SUBSCORES if args.subscores else ():
+    metrics = ("pdms", *(SUBSCORES if args.subscores else ()))
+    scores = {  # every scores.csv read once per metric
+        m: [tuple(read_scene_scores(d / "scores.csv", m) for d in pair) for pair in dirs]
+        for m in metrics
+    }
+    for metric in metrics:
         print(pooled(metric))
     family = {
         s["token"]: s["family"] for p in args.index for s in json.loads(p.read_text())["scenes"]
