@@ -6,6 +6,9 @@ references, then evaluates each ``NAME=AGENT:CHECKPOINT`` on it with the benchma
 config, into ``OUT/seed<S>/eval/NAME`` (skipped when its ``summary.json`` exists). With
 ``--iou``, WoTE checkpoints also get ``world_model.json`` there
 (:mod:`wote.experiments.imagination`).
+``--split val`` evaluates the validation split instead (the split choices are made on), into
+``eval/val/NAME``; ``--root DIR`` uses an existing benchmark folder in place of ``OUT/seed<S>``
+(e.g. the choices, on the val split of the folder the checkpoints were trained from).
 ``--set KEY=VALUE`` overrides the learned agents' configs at test time (e.g. the paper's Table 4:
 ``--set "model.reward.weights=[0, 0.5, 0.5, 1.0]"`` scores with the simulation rewards only).
 Pool the results with ``benchmarks/pooled_comparison.py``.
@@ -36,8 +39,8 @@ from wote.experiments.benchmark import Benchmark, BenchmarkConfig
 from wote.experiments.imagination import world_model_table
 
 
-def unseen_bench(config_path: Path | None, seed: int, out: Path) -> Benchmark:
-    """The benchmark of data seed ``seed`` in ``out / seed<S>`` with its test split and its
+def unseen_bench(config_path: Path | None, seed: int, root: Path, split: str = "test") -> Benchmark:
+    """The benchmark of data seed ``seed`` in ``root`` with its ``split`` and that split's
     PDM-Closed references built (the benchmark's own stages: kept when they match)."""
     overrides = [f"seed={seed}", "progress=false"]
     config = (
@@ -45,8 +48,8 @@ def unseen_bench(config_path: Path | None, seed: int, out: Path) -> Benchmark:
         if config_path
         else BenchmarkConfig(seed=seed, progress=False)
     )
-    bench = Benchmark(config, out / f"seed{seed}")
-    bench.ensure_split("test")
+    bench = Benchmark(config, root, eval_split=split)
+    bench.ensure_split(split)
     bench.references()
     return bench
 
@@ -54,23 +57,28 @@ def unseen_bench(config_path: Path | None, seed: int, out: Path) -> Benchmark:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", nargs="+", metavar="NAME=AGENT:CHECKPOINT")
-    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--out", type=Path, help="holds seed<S>/ (unless --root is given)")
     parser.add_argument("--seed", type=int, required=True, help="the unseen data seed")
     parser.add_argument(
         "--benchmark", type=Path, help="a benchmark_config.yaml (default: defaults)"
     )
+    parser.add_argument("--split", choices=("test", "val"), default="test")
+    parser.add_argument("--root", type=Path, help="benchmark folder (default: OUT/seed<S>)")
     parser.add_argument("--iou", action="store_true", help="world_model.json for WoTE runs")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    bench = unseen_bench(args.benchmark, args.seed, args.out)
+    if not (args.root or args.out):
+        parser.error("give --out or --root")
+    root = args.root or args.out / f"seed{args.seed}"
+    bench = unseen_bench(args.benchmark, args.seed, root, args.split)
     scenes = bench.test_scenes()
     for run in args.runs:
         name, _, rest = run.partition("=")
         agent, sep, ckpt = rest.partition(":")
         if not (name and sep and ckpt):
             parser.error(f"{run!r}: expected NAME=AGENT:CHECKPOINT")
-        out = bench.layout.eval(name)
+        out = bench.layout.eval(bench.eval_name(name))
         if not (out / "summary.json").exists():
             table = evaluate_planner(
                 [(s.token, s) for s in scenes],
@@ -84,11 +92,13 @@ def main() -> None:
             meta = {
                 "config": to_dict(bench.config.evaluation),
                 "data_seed": args.seed,
+                "split": args.split,
                 "overrides": args.overrides,
             }
             table.write(out, {"agent": agent, "checkpoint": ckpt, **meta})
         pdms = json.loads((out / "summary.json").read_text())["pdms"]
-        print(f"{name}: PDMS {100 * pdms:.1f} on {len(scenes)} scenes of data seed {args.seed}")
+        where = f"{len(scenes)} {args.split} scenes of data seed {args.seed}"
+        print(f"{name}: PDMS {100 * pdms:.1f} on {where}")
         if args.iou and agent == "wote" and not (out / "world_model.json").exists():
             write_json_atomic(
                 out / "world_model.json", world_model_table({"wote": load_agent(ckpt)}, scenes)
