@@ -4,7 +4,9 @@ Each pair is ``A_DIR:B_DIR``, two evaluation folders (``DIR/eval/<agent>`` of ``
 or ``wote eval --out``) scored on the same test scenes; the scene pairs of all of them are pooled
 and one BCa bootstrap interval of the mean difference is printed (:mod:`wote.evaluation.compare`).
 ``--subscores`` adds the same for NC, DAC, EP, TTC and comfort; ``--index`` (the test splits'
-``index.json`` files) adds one line per scene family.
+``index.json`` files) adds one line per scene family; ``--json`` writes every line's numbers
+(``{"metrics": {metric: difference}, "families": {family: difference}}``, for
+``benchmarks/plot_pooled.py``).
 
     python benchmarks/pooled_comparison.py --names wote model_free \\
         runs/benchmark/eval/wote:runs/benchmark/eval/model_free \\
@@ -17,7 +19,8 @@ import argparse
 import json
 from pathlib import Path
 
-from wote.evaluation.compare import pooled_difference, read_scene_scores
+from wote.core.io import write_json_atomic
+from wote.evaluation.compare import PairedDifference, pooled_difference, read_scene_scores
 
 SUBSCORES = ("nc", "dac", "ep", "ttc", "comfort")
 
@@ -29,6 +32,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0, help="bootstrap seed")
     parser.add_argument("--subscores", action="store_true", help="also NC, DAC, EP, TTC, C")
     parser.add_argument("--index", nargs="*", type=Path, default=[], help="index.json files")
+    parser.add_argument("--json", type=Path, help="write the differences here")
     args = parser.parse_args()
     dirs = []
     for pair in args.pairs:
@@ -37,26 +41,32 @@ def main() -> None:
             parser.error(f"{pair!r}: expected A_DIR:B_DIR")
         dirs.append((Path(a), Path(b)))
 
-    def pooled(metric: str, keep=lambda token: True) -> str:
+    def pooled(metric: str, keep=lambda token: True) -> PairedDifference:
         runs = [
             tuple({t: v for t, v in run.items() if keep(t)} for run in pair)
             for pair in scores[metric]
         ]
         names = (f"{args.names[0]} ({len(runs)} runs)", args.names[1])
-        return pooled_difference(runs, names, metric=metric, seed=args.seed).describe()
+        return pooled_difference(runs, names, metric=metric, seed=args.seed)
 
     metrics = ("pdms", *(SUBSCORES if args.subscores else ()))
     scores = {  # every scores.csv read once per metric
         m: [tuple(read_scene_scores(d / "scores.csv", m) for d in pair) for pair in dirs]
         for m in metrics
     }
+    result: dict[str, dict[str, PairedDifference]] = {"metrics": {}, "families": {}}
     for metric in metrics:
-        print(pooled(metric))
+        result["metrics"][metric] = pooled(metric)
+        print(result["metrics"][metric].describe())
     family = {
         s["token"]: s["family"] for p in args.index for s in json.loads(p.read_text())["scenes"]
     }
     for name in sorted(set(family.values())):
-        print(f"family {name}: {pooled('pdms', lambda t, n=name: family.get(t) == n)}")
+        result["families"][name] = pooled("pdms", lambda t, n=name: family.get(t) == n)
+        print(f"family {name}: {result['families'][name].describe()}")
+    if args.json:
+        out = {k: {n: d.as_dict() for n, d in v.items()} for k, v in result.items()}
+        write_json_atomic(args.json, out)
 
 
 if __name__ == "__main__":
