@@ -29,7 +29,7 @@ def rows(result: dict) -> list[tuple[str, dict]]:
 
 
 def plot_pooled(results: list[dict], path: Path, title: str = "") -> None:
-    """Horizontal interval plot of several comparisons' differences, in PDMS points."""
+    """Horizontal interval plot of several comparisons' differences, in points (x 100)."""
     labels = [label for label, _ in rows(results[0])]
     fig, ax = plt.subplots(figsize=(7.5, 0.32 * len(labels) + 0.3 * len(results) + 1.2))
     offsets = [0.25 * (i - (len(results) - 1) / 2) for i in range(len(results))]
