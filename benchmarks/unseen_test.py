@@ -5,7 +5,7 @@ Builds (or reuses) ``OUT/seed<S>``: the test split of data seed ``S`` generated 
 references, then evaluates each ``NAME=AGENT:CHECKPOINT`` on it with the benchmark's evaluation
 config, into ``OUT/seed<S>/eval/NAME`` (skipped when its ``summary.json`` exists). With
 ``--iou``, WoTE checkpoints also get ``world_model.json`` there
-(:mod:`wote.experiments.imagination`).
+(:mod:`wote.experiments.imagination`, the same loaded agent, ``--set`` included).
 ``--split val`` evaluates the validation split instead (the split choices are made on), into
 ``eval/val/NAME``; ``--root DIR`` uses an existing benchmark folder in place of ``OUT/seed<S>``
 (e.g. the choices, on the val split of the folder the checkpoints were trained from).
@@ -79,10 +79,15 @@ def main() -> None:
         if not (name and sep and ckpt):
             parser.error(f"{run!r}: expected NAME=AGENT:CHECKPOINT")
         out = bench.layout.eval(bench.eval_name(name))
-        if not (out / "summary.json").exists():
+        evaluated = (out / "summary.json").exists()
+        imagined = not (args.iou and agent == "wote") or (out / "world_model.json").exists()
+        model = None  # loaded once, for the evaluation and the IoU table alike
+        if not (evaluated and imagined):
+            model = load_agent(ckpt, expected_agent=agent, overrides=tuple(args.overrides))
+        if not evaluated:
             table = evaluate_planner(
                 [(s.token, s) for s in scenes],
-                load_agent(ckpt, expected_agent=agent, overrides=tuple(args.overrides)),
+                model,
                 bench.config.evaluation,
                 bench.references(),
                 allow_missing=True,
@@ -99,10 +104,8 @@ def main() -> None:
         pdms = json.loads((out / "summary.json").read_text())["pdms"]
         where = f"{len(scenes)} {args.split} scenes of data seed {args.seed}"
         print(f"{name}: PDMS {100 * pdms:.1f} on {where}")
-        if args.iou and agent == "wote" and not (out / "world_model.json").exists():
-            write_json_atomic(
-                out / "world_model.json", world_model_table({"wote": load_agent(ckpt)}, scenes)
-            )
+        if not imagined:
+            write_json_atomic(out / "world_model.json", world_model_table({"wote": model}, scenes))
 
 
 if __name__ == "__main__":
