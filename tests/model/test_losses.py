@@ -14,6 +14,7 @@ from wote.model.losses import (
     imitation_target,
     sim_reward_bce,
     soft_cross_entropy,
+    soft_dice_loss,
     trajectory_l1,
     transfuser_baseline_loss,
     wta_l1,
@@ -46,6 +47,31 @@ def test_class_weighted_focal_loss_is_the_weighted_mean():
     torch.testing.assert_close(focal_loss(lg, tg, 0.5, 2.0, (3.0,) * 4), focal_loss(lg, tg))
     with pytest.raises(ValueError, match="4 classes"):
         focal_loss(lg, tg, 0.5, 2.0, (1.0, 2.0))
+
+
+def test_soft_dice_hand_computed_and_charges_over_painting():
+    big = 20.0
+    # a 1 x 4 map, classes (background, vehicle); one vehicle pixel
+    target = torch.tensor([[[0, 0, 0, 1]]])
+    exact = torch.zeros(1, 2, 1, 4)
+    exact[0, 0, 0, :3] = big
+    exact[0, 1, 0, 3] = big
+    assert soft_dice_loss(exact, target).item() == pytest.approx(0.0, abs=1e-6)
+    # painting the vehicle over two pixels: vehicle (2*1+1)/(2+1+1), background (2*2+1)/(2+3+1)
+    blob = exact.clone()
+    blob[0, :, 0, 2] = torch.tensor([0.0, big])
+    expected = 1 - (3 / 4 + 5 / 6) / 2
+    assert soft_dice_loss(blob, target).item() == pytest.approx(expected, rel=1e-5)
+    # a class absent from the whole batch costs nothing when none of it is predicted
+    absent = torch.zeros(1, 2, 1, 4)
+    absent[0, 0] = big
+    assert soft_dice_loss(absent, torch.zeros(1, 1, 4, dtype=torch.long)).item() == pytest.approx(
+        0.0, abs=1e-6
+    )
+    # differentiable in the logits
+    logits = torch.randn(2, 3, 4, 5, requires_grad=True)
+    soft_dice_loss(logits, torch.randint(0, 3, (2, 4, 5))).backward()
+    assert logits.grad is not None and logits.grad.abs().sum() > 0
 
 
 def test_imitation_target_and_soft_cross_entropy():
@@ -127,6 +153,13 @@ def test_wote_loss_weights_and_keys():
     assert terms["bev"].item() == pytest.approx(0.5 * (7 / 8) ** 2 * math.log(8))
     expected = 0.1 + 0.1 * math.log(2) + math.log(2) + 5 * math.log(2) + 10 * terms["bev"].item()
     assert terms["total"].item() == pytest.approx(expected, rel=1e-6)
+    # the Dice term, weighted by bev_weight x bev_dice_weight
+    dice_cfg = WoTELossConfig(bev_dice_weight=0.5)
+    with_dice = wote_loss(out, targets, dice_cfg)
+    assert set(with_dice) == set(terms) | {"bev_dice"}
+    assert with_dice["total"].item() == pytest.approx(
+        expected + 10 * 0.5 * with_dice["bev_dice"].item(), rel=1e-6
+    )
 
 
 def test_transfuser_baseline_loss():

@@ -12,7 +12,13 @@ apply, wote_spec.md §8):
 - ``sim`` (Eq. 7): BCE with soft targets (NC in {0, 0.5, 1}, EP continuous) per metric, summed over
   the five metrics (= the authors' mean x 5);
 - ``bev`` / ``future_bev`` (Eq. 6): focal loss on the current and on the supervised future maps,
-  optionally weighted per class (``bev_class_weights``).
+  optionally weighted per class (``bev_class_weights``);
+- ``bev_dice`` / ``future_bev_dice`` (not in the paper, off by default): soft Dice of the same maps,
+  one minus the mean over classes of 2 |P n T| / (|P| + |T|). A class weight w on the focal loss
+  moves an uncertain pixel's optimum towards the class (with w = 10, a pixel that holds a vehicle
+  one time in ten is best painted as one, hence blobs); Dice charges a predicted pixel outside the
+  target as much as a target pixel missed, and weighs each class equally without a weight
+  (issue 13, item 3).
 
 Fixes of the authors' loss code (wote_spec.md §8, §12.1):
 1. the imitation CE uses log_softmax of the logits; the authors softmax, clamp to [1e-6, 1 - 1e-6]
@@ -50,6 +56,9 @@ class WoTELossConfig:
     # e.g. up-weighting vehicles and the ego, a few percent of the pixels, makes the world model
     # forecast where they go rather than only the road
     bev_class_weights: tuple[float, ...] = ()
+    # weight of the soft Dice term beside each focal loss (times bev_weight, future_bev_weight);
+    # 0 leaves it out
+    bev_dice_weight: float = 0.0
 
 
 def focal_loss(
@@ -74,6 +83,19 @@ def focal_loss(
         )
     w = logits.new_tensor(class_weights)[target.squeeze(1)]  # (B, H, W)
     return (w * loss).sum() / w.sum().clamp_min(1e-12)
+
+
+def soft_dice_loss(logits: Tensor, target: Tensor, eps: float = 1.0) -> Tensor:
+    """1 - mean over classes of the soft Dice coefficient: logits (B, L, H, W), target (B, H, W).
+
+    Sums run over the whole batch (pixels of all samples), so a class absent from one map still
+    counts where another has it; a class absent from the whole batch scores eps / (|P| + eps),
+    which predicting none of it drives to 1. ``eps`` (in pixels) keeps empty classes finite."""
+    prob = torch.softmax(logits.float(), dim=1)  # (B, L, H, W)
+    onehot = F.one_hot(target.long(), logits.shape[1]).permute(0, 3, 1, 2).to(prob.dtype)
+    inter = (prob * onehot).sum(dim=(0, 2, 3))  # (L,)
+    total = prob.sum(dim=(0, 2, 3)) + onehot.sum(dim=(0, 2, 3))  # (L,)
+    return 1 - ((2 * inter + eps) / (total + eps)).mean()
 
 
 def soft_cross_entropy(logits: Tensor, target_prob: Tensor) -> Tensor:
@@ -108,6 +130,16 @@ def sim_reward_bce(sim_logits: Tensor, sim_target: Tensor) -> Tensor:
     return bce.mean(dim=(0, 1)).sum()
 
 
+def _flatten_future(future_logits: Tensor, future_target: Tensor) -> tuple[Tensor, Tensor]:
+    """(B, S, K, L, H, W), (B, S, K_t, H, W) -> (B*S*K', L, H, W), (B*S*K', H, W), K' = K_t."""
+    k, k_t = future_logits.shape[2], future_target.shape[2]
+    if k_t == 1 and k > 1:
+        future_logits = future_logits[:, :, -1:]
+    elif k_t != k:
+        raise ValueError(f"future_bev_semantic has {k_t} frames, the world model {k} steps")
+    return future_logits.flatten(0, 2), future_target.flatten(0, 2)
+
+
 def future_bev_focal(
     future_logits: Tensor,
     future_target: Tensor,
@@ -117,13 +149,8 @@ def future_bev_focal(
 ) -> Tensor:
     """Focal loss on the supervised futures: (B, S, K, L, H, W) vs (B, S, K_t, H, W), K_t in {K, 1}
     (K_t = 1: only the last step, the authors' single 4-s target)."""
-    k, k_t = future_logits.shape[2], future_target.shape[2]
-    if k_t == 1 and k > 1:
-        future_logits = future_logits[:, :, -1:]
-    elif k_t != k:
-        raise ValueError(f"future_bev_semantic has {k_t} frames, the world model {k} steps")
-    logits = future_logits.flatten(0, 2)  # (B*S*K, L, H, W)
-    return focal_loss(logits, future_target.flatten(0, 2), alpha, gamma, class_weights)
+    logits, target = _flatten_future(future_logits, future_target)
+    return focal_loss(logits, target, alpha, gamma, class_weights)
 
 
 def wote_loss(
@@ -157,6 +184,9 @@ def wote_loss(
             cfg.bev_class_weights,
         )
         weights["bev"] = cfg.bev_weight
+        if cfg.bev_dice_weight:
+            terms["bev_dice"] = soft_dice_loss(output.bev_logits, targets["bev_semantic"])
+            weights["bev_dice"] = cfg.bev_weight * cfg.bev_dice_weight
     if output.future_bev_logits is not None and "future_bev_semantic" in targets:
         terms["future_bev"] = future_bev_focal(
             output.future_bev_logits,
@@ -166,6 +196,12 @@ def wote_loss(
             cfg.bev_class_weights,
         )
         weights["future_bev"] = cfg.future_bev_weight
+        if cfg.bev_dice_weight:
+            logits, target = _flatten_future(
+                output.future_bev_logits, targets["future_bev_semantic"]
+            )
+            terms["future_bev_dice"] = soft_dice_loss(logits, target)
+            weights["future_bev_dice"] = cfg.future_bev_weight * cfg.bev_dice_weight
     terms["total"] = sum(weights[k] * v for k, v in terms.items())
     return terms
 
