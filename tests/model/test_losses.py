@@ -121,6 +121,33 @@ def test_future_focal_last_step_only_and_mismatch():
         future_bev_focal(logits, torch.randint(0, 4, (2, 1, 2, 5, 6)), 0.5, 2.0)
 
 
+def test_wote_loss_future_dice_on_the_supervised_step():
+    from wote.model.losses import wote_loss
+
+    b, m, k = 2, 2, 3
+    anchors = torch.zeros(b, m, 8, 3)
+    out = WoTEOutput(
+        trajectory=torch.zeros(b, 8, 3),
+        chosen_index=torch.zeros(b, dtype=torch.long),
+        refined_trajectories=anchors,
+        anchors=anchors,
+        anchor_index=torch.zeros(b, m, dtype=torch.long),
+        evaluated_trajectories=anchors,
+        offset_im_logits=torch.zeros(b, m),
+        im_logits=torch.zeros(b, m),
+        sim_logits=torch.zeros(b, m, 5),
+        final_reward=torch.zeros(b, m),
+        future_bev_logits=torch.randn(b, 1, k, 4, 5, 6),
+    )
+    target = torch.randint(0, 4, (b, 1, 1, 5, 6))
+    targets = {"trajectory": torch.zeros(b, 8, 3), "future_bev_semantic": target}
+    terms = wote_loss(out, targets, WoTELossConfig(bev_dice_weight=0.5))
+    # only the last step is supervised by a single 4-s target
+    expected = soft_dice_loss(out.future_bev_logits[:, 0, -1], target[:, 0, 0])
+    torch.testing.assert_close(terms["future_bev_dice"], expected)
+    assert "bev_dice" not in terms  # no current map predicted
+
+
 def test_wote_loss_weights_and_keys():
     from wote.model.losses import wote_loss
 

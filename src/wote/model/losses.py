@@ -57,7 +57,8 @@ class WoTELossConfig:
     # forecast where they go rather than only the road
     bev_class_weights: tuple[float, ...] = ()
     # weight of the soft Dice term beside each focal loss (times bev_weight, future_bev_weight);
-    # 0 leaves it out
+    # 0 leaves it out. Measured in benchmarks/RESULTS.md (issue 13): no gain in imagined agents
+    # at the CPU preset's budget, and the ego is lost at 1.0
     bev_dice_weight: float = 0.0
 
 
