@@ -10,16 +10,42 @@ import torch
 from wote.model.losses import (
     WoTELossConfig,
     focal_loss,
-    future_bev_focal,
     imitation_target,
     sim_reward_bce,
     soft_cross_entropy,
     soft_dice_loss,
+    supervised_future_maps,
     trajectory_l1,
     transfuser_baseline_loss,
+    wote_loss,
     wta_l1,
 )
 from wote.model.wote import WoTEOutput
+
+
+def zero_output(
+    b: int,
+    m: int,
+    refined_offset: float = 0.0,
+    anchor_index: torch.Tensor | None = None,
+    **maps: torch.Tensor,
+) -> WoTEOutput:
+    """A WoTEOutput of b samples and m scored anchors, all at the origin with zero logits; the
+    refined trajectories ``refined_offset`` off the anchors; ``maps``: BEV logits."""
+    anchors = torch.zeros(b, m, 8, 3)
+    return WoTEOutput(
+        trajectory=torch.zeros(b, 8, 3),
+        chosen_index=torch.zeros(b, dtype=torch.long),
+        refined_trajectories=anchors + refined_offset,
+        anchors=anchors,
+        anchor_index=torch.zeros(b, m, dtype=torch.long) if anchor_index is None else anchor_index,
+        evaluated_trajectories=anchors,
+        offset_im_logits=torch.zeros(b, m),
+        im_logits=torch.zeros(b, m),
+        sim_logits=torch.zeros(b, m, 5),
+        final_reward=torch.zeros(b, m),
+        **maps,
+    )
 
 
 def test_focal_loss_hand_computed():
@@ -114,31 +140,16 @@ def test_future_focal_last_step_only_and_mismatch():
     logits = torch.randn(2, 1, 3, 4, 5, 6)
     target = torch.randint(0, 4, (2, 1, 1, 5, 6))
     torch.testing.assert_close(
-        future_bev_focal(logits, target, 0.5, 2.0),
+        focal_loss(*supervised_future_maps(logits, target), 0.5, 2.0),
         focal_loss(logits[:, 0, 2], target[:, 0, 0], 0.5, 2.0),
     )
     with pytest.raises(ValueError, match="frames"):
-        future_bev_focal(logits, torch.randint(0, 4, (2, 1, 2, 5, 6)), 0.5, 2.0)
+        supervised_future_maps(logits, torch.randint(0, 4, (2, 1, 2, 5, 6)))
 
 
 def test_wote_loss_future_dice_on_the_supervised_step():
-    from wote.model.losses import wote_loss
-
     b, m, k = 2, 2, 3
-    anchors = torch.zeros(b, m, 8, 3)
-    out = WoTEOutput(
-        trajectory=torch.zeros(b, 8, 3),
-        chosen_index=torch.zeros(b, dtype=torch.long),
-        refined_trajectories=anchors,
-        anchors=anchors,
-        anchor_index=torch.zeros(b, m, dtype=torch.long),
-        evaluated_trajectories=anchors,
-        offset_im_logits=torch.zeros(b, m),
-        im_logits=torch.zeros(b, m),
-        sim_logits=torch.zeros(b, m, 5),
-        final_reward=torch.zeros(b, m),
-        future_bev_logits=torch.randn(b, 1, k, 4, 5, 6),
-    )
+    out = zero_output(b, m, future_bev_logits=torch.randn(b, 1, k, 4, 5, 6))
     target = torch.randint(0, 4, (b, 1, 1, 5, 6))
     targets = {"trajectory": torch.zeros(b, 8, 3), "future_bev_semantic": target}
     terms = wote_loss(out, targets, WoTELossConfig(bev_dice_weight=0.5))
@@ -149,21 +160,12 @@ def test_wote_loss_future_dice_on_the_supervised_step():
 
 
 def test_wote_loss_weights_and_keys():
-    from wote.model.losses import wote_loss
-
     b, m, n = 1, 2, 3
-    anchors = torch.zeros(b, m, 8, 3)
-    out = WoTEOutput(
-        trajectory=torch.zeros(b, 8, 3),
-        chosen_index=torch.zeros(b, dtype=torch.long),
-        refined_trajectories=anchors + 0.1,
-        anchors=anchors,
+    out = zero_output(
+        b,
+        m,
+        refined_offset=0.1,
         anchor_index=torch.tensor([[0, 2]]),
-        evaluated_trajectories=anchors,
-        offset_im_logits=torch.zeros(b, m),
-        im_logits=torch.zeros(b, m),
-        sim_logits=torch.zeros(b, m, 5),
-        final_reward=torch.zeros(b, m),
         bev_logits=torch.zeros(b, 8, 4, 4),
     )
     targets = {

@@ -131,8 +131,10 @@ def sim_reward_bce(sim_logits: Tensor, sim_target: Tensor) -> Tensor:
     return bce.mean(dim=(0, 1)).sum()
 
 
-def _flatten_future(future_logits: Tensor, future_target: Tensor) -> tuple[Tensor, Tensor]:
-    """(B, S, K, L, H, W), (B, S, K_t, H, W) -> (B*S*K', L, H, W), (B*S*K', H, W), K' = K_t."""
+def supervised_future_maps(future_logits: Tensor, future_target: Tensor) -> tuple[Tensor, Tensor]:
+    """The future maps a target supervises, flattened over samples, proposals and steps:
+    (B, S, K, L, H, W), (B, S, K_t, H, W) -> (B*S*K_t, L, H, W), (B*S*K_t, H, W), K_t in {K, 1}
+    (K_t = 1: only the last step, the authors' single 4-s target)."""
     k, k_t = future_logits.shape[2], future_target.shape[2]
     if k_t == 1 and k > 1:
         future_logits = future_logits[:, :, -1:]
@@ -141,17 +143,22 @@ def _flatten_future(future_logits: Tensor, future_target: Tensor) -> tuple[Tenso
     return future_logits.flatten(0, 2), future_target.flatten(0, 2)
 
 
-def future_bev_focal(
-    future_logits: Tensor,
-    future_target: Tensor,
-    alpha: float,
-    gamma: float,
-    class_weights: tuple[float, ...] = (),
-) -> Tensor:
-    """Focal loss on the supervised futures: (B, S, K, L, H, W) vs (B, S, K_t, H, W), K_t in {K, 1}
-    (K_t = 1: only the last step, the authors' single 4-s target)."""
-    logits, target = _flatten_future(future_logits, future_target)
-    return focal_loss(logits, target, alpha, gamma, class_weights)
+def _add_bev_terms(
+    terms: dict[str, Tensor],
+    weights: dict[str, float],
+    key: str,
+    logits: Tensor,
+    target: Tensor,
+    weight: float,
+    cfg: WoTELossConfig,
+) -> None:
+    """The focal term ``key`` of maps (N, L, H, W) against (N, H, W) and, with
+    ``bev_dice_weight``, the Dice term ``key_dice`` beside it."""
+    terms[key] = focal_loss(logits, target, cfg.focal_alpha, cfg.focal_gamma, cfg.bev_class_weights)
+    weights[key] = weight
+    if cfg.bev_dice_weight:
+        terms[f"{key}_dice"] = soft_dice_loss(logits, target)
+        weights[f"{key}_dice"] = weight * cfg.bev_dice_weight
 
 
 def wote_loss(
@@ -177,32 +184,11 @@ def wote_loss(
         terms["sim"] = sim_reward_bce(output.sim_logits, sim_target)
         weights["sim"] = cfg.sim_weight
     if output.bev_logits is not None and "bev_semantic" in targets:
-        terms["bev"] = focal_loss(
-            output.bev_logits,
-            targets["bev_semantic"],
-            cfg.focal_alpha,
-            cfg.focal_gamma,
-            cfg.bev_class_weights,
-        )
-        weights["bev"] = cfg.bev_weight
-        if cfg.bev_dice_weight:
-            terms["bev_dice"] = soft_dice_loss(output.bev_logits, targets["bev_semantic"])
-            weights["bev_dice"] = cfg.bev_weight * cfg.bev_dice_weight
+        bev = (output.bev_logits, targets["bev_semantic"])
+        _add_bev_terms(terms, weights, "bev", *bev, cfg.bev_weight, cfg)
     if output.future_bev_logits is not None and "future_bev_semantic" in targets:
-        terms["future_bev"] = future_bev_focal(
-            output.future_bev_logits,
-            targets["future_bev_semantic"],
-            cfg.focal_alpha,
-            cfg.focal_gamma,
-            cfg.bev_class_weights,
-        )
-        weights["future_bev"] = cfg.future_bev_weight
-        if cfg.bev_dice_weight:
-            logits, target = _flatten_future(
-                output.future_bev_logits, targets["future_bev_semantic"]
-            )
-            terms["future_bev_dice"] = soft_dice_loss(logits, target)
-            weights["future_bev_dice"] = cfg.future_bev_weight * cfg.bev_dice_weight
+        future = supervised_future_maps(output.future_bev_logits, targets["future_bev_semantic"])
+        _add_bev_terms(terms, weights, "future_bev", *future, cfg.future_bev_weight, cfg)
     terms["total"] = sum(weights[k] * v for k, v in terms.items())
     return terms
 
