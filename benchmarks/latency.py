@@ -90,7 +90,8 @@ def time_stages(
         action, refined, _ = model.propose(bev, status, anchors)
 
         def evaluation() -> torch.Tensor:
-            _, _, im, sim = model.score(bev, status, anchors, action, refined)
+            inputs = {"score_anchors": False, "simulate_ego": None}
+            _, _, _, im, sim = model.score(bev, status, anchors, action, refined, inputs)
             return final_reward(im, sim, model.cfg.reward.weights).argmax(1)
 
         stages = {

@@ -4,6 +4,10 @@ analytic world model's raster of the same proposals as the bar (issue 13, item 1
 
     python benchmarks/world_model_iou.py --checkpoint runs/benchmark/train/wote/best.ckpt \\
         --data runs/benchmark/data/test --scenes 48 --out world_model.json
+
+``--zero-flow`` (a decoder with ``bev_decoder.fine.flow``) zeroes the flow head first: the same
+checkpoint with the current scene left in place under every future, so the difference to the
+plain run is what the imagined motion adds.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from wote.data.dataset import iter_scenes
 from wote.evaluation.learned import load_agent
 from wote.experiments.figures.imagination import iou_table_lines
 from wote.experiments.imagination import world_model_table
+from wote.model.fine_bev import zero_flow
 
 
 def main() -> None:
@@ -26,11 +31,14 @@ def main() -> None:
     parser.add_argument("--data", type=Path, required=True, help="a test split")
     parser.add_argument("--scenes", type=int, default=0, help="first N scenes (0 = all)")
     parser.add_argument("--out", type=Path)
+    parser.add_argument("--zero-flow", action="store_true", help="zero the flow head (see above)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     scenes = [s for _, s, _, _ in iter_scenes(args.data)]
     scenes = scenes[: args.scenes] if args.scenes else scenes
     agent = load_agent(args.checkpoint)
+    if args.zero_flow and not zero_flow(agent.module.model):
+        parser.error(f"--zero-flow: {args.checkpoint} has no bev_decoder.fine flow head")
     table = world_model_table({agent.config.agent: agent}, scenes)
     print("\n".join(iou_table_lines(table)))
     if args.out:

@@ -17,12 +17,13 @@ from wote.model.baselines import (
 )
 from wote.model.bev_decoder import BEVDecoderConfig
 from wote.model.losses import WoTELossConfig, wote_loss
+from wote.model.presets import cpu_config, paper_config
 from wote.model.resnet import ResNet, ResNetConfig, load_torchvision_state_dict, read_state_dict
 from wote.model.reward import SIM_REWARD_NAMES, RewardConfig, final_reward
 from wote.model.trajectory import TrajectoryConfig
 from wote.model.transfuser import TransFuserConfig
 from wote.model.world_model import WorldModelConfig
-from wote.model.wote import WoTE, WoTEConfig, WoTEOutput, cpu_config, paper_config
+from wote.model.wote import WoTE, WoTEConfig, WoTEOutput
 
 __all__ = [
     "SIM_REWARD_NAMES",

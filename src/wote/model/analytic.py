@@ -25,31 +25,10 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from wote.model.bev_decoder import crop_slices
-from wote.model.layers import grid_to_tokens
+from wote.model.layers import box_masks, crop_slices, grid_to_tokens
 from wote.model.world_model import WorldModelConfig, splat_tokens
 
 EGO_CLASS = 7  # BevClass.EGO
-
-
-def box_masks(corners: Tensor, size: tuple[int, int], extent_m: tuple[float, ...]) -> Tensor:
-    """Boxes (M, 4, 2) (FL, RL, RR, FR corners, metres) -> masks (M, H, W) of the pixels whose
-    centre is inside; rows follow x over [x0, x1), columns y over [y0, y1)."""
-    h, w = size
-    x0, x1, y0, y1 = extent_m
-    xs = x0 + (torch.arange(h, device=corners.device, dtype=corners.dtype) + 0.5) * (x1 - x0) / h
-    ys = y0 + (torch.arange(w, device=corners.device, dtype=corners.dtype) + 0.5) * (y1 - y0) / w
-    centre = corners.mean(1)  # (M, 2)
-    along = 0.5 * (corners[:, 0] + corners[:, 3] - corners[:, 1] - corners[:, 2])  # (M, 2)
-    across = 0.5 * (corners[:, 0] + corners[:, 1] - corners[:, 2] - corners[:, 3])
-    dx = xs[None, :, None] - centre[:, 0, None, None]  # (M, H, 1)
-    dy = ys[None, None, :] - centre[:, 1, None, None]  # (M, 1, W)
-
-    def within(axis: Tensor) -> Tensor:  # |d . axis| <= |axis|^2 / 2, d from the centre
-        proj = dx * axis[:, 0, None, None] + dy * axis[:, 1, None, None]  # (M, H, W)
-        return proj.abs() <= 0.5 * (axis**2).sum(-1)[:, None, None]
-
-    return within(along) & within(across)
 
 
 class FutureRasterEncoder(nn.Module):

@@ -20,17 +20,23 @@ IoU 0.00 on the current map as on the futures, issue 13). The learned mode crops
 the target extent (plus one token of context), then doubles the resolution with transposed
 convolutions (stride 2, each followed by a 3 x 3 convolution) until a pixel is no larger than a
 target pixel, so each token decodes its own sharp patch; then crops exactly to the target.
+
+``fine.channels > 0`` (not the authors', issue 13): the head also reads a fine map of the current
+scene at the target resolution, moved under a future state by a flow decoded from that state's
+tokens, and the ego box the state was imagined for (:mod:`wote.model.fine_bev`).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
+import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from wote.model.layers import tokens_to_grid
+from wote.model.fine_bev import FineBEVConfig, FineHead
+from wote.model.layers import crop_slices, tokens_to_grid
 
 
 @dataclass(frozen=True)
@@ -42,28 +48,11 @@ class BEVDecoderConfig:
     crop_to_target: bool = True
     target_extent_m: tuple[float, float, float, float] = (0.0, 32.0, -32.0, 32.0)
     upsample: str = "bilinear"  # "bilinear" (the authors') | "learned" (transposed convolutions)
+    fine: FineBEVConfig = field(default_factory=FineBEVConfig)  # off by default (fine_bev.py)
 
     def __post_init__(self) -> None:
         if self.upsample not in ("bilinear", "learned"):
             raise ValueError(f"bev_decoder.upsample: {self.upsample!r} not bilinear | learned")
-
-
-def crop_slices(
-    size: tuple[int, int], extent: tuple[float, ...], target: tuple[float, ...]
-) -> tuple[slice, slice]:
-    """Pixel slices of ``size`` (covering ``extent``) that cover ``target`` (x0, x1, y0, y1)."""
-    out = []
-    for axis, n in enumerate(size):
-        lo, hi = extent[2 * axis], extent[2 * axis + 1]
-        t_lo, t_hi = target[2 * axis], target[2 * axis + 1]
-        if t_lo < lo or t_hi > hi:
-            raise ValueError(
-                f"BEV target extent {target} is not inside the encoder extent {extent}"
-            )
-        a = round((t_lo - lo) / (hi - lo) * n)
-        b = round((t_hi - lo) / (hi - lo) * n)
-        out.append(slice(a, max(b, a + 1)))
-    return out[0], out[1]
 
 
 def token_window(
@@ -166,20 +155,43 @@ class BEVSemanticDecoder(nn.Module):
             self.reduce = nn.Sequential(nn.Conv2d(2 * d_model, hid, 1), nn.ReLU(True))
             self.up1 = nn.Sequential(nn.Conv2d(hid, hid, 3, 1, 1), nn.ReLU(True))
             self.up2 = nn.Sequential(nn.Conv2d(hid, hid, 3, 1, 1), nn.ReLU(True))
+        self.fine: FineHead | None = None
+        if cfg.fine.enabled:
+            self.fine = FineHead(cfg.fine, hid, cfg.target_extent_m)
+        c_head = hid + cfg.fine.head_channels()
         self.head = nn.Sequential(
-            nn.Conv2d(hid, hid, 3, 1, 1), nn.ReLU(True), nn.Conv2d(hid, cfg.num_classes, 1)
+            nn.Conv2d(c_head, hid, 3, 1, 1), nn.ReLU(True), nn.Conv2d(hid, cfg.num_classes, 1)
         )
 
-    def forward(self, tokens: Tensor) -> Tensor:
+    def forward(
+        self,
+        tokens: Tensor,
+        fine: Tensor | None = None,
+        ego_corners: Tensor | None = None,
+        future: bool = False,
+    ) -> Tensor:
+        """tokens (M, h*w, c); with ``cfg.fine``: the fine map (M, C_f, H, W) of the current
+        scene, the ego boxes (M, 4, 2) the state was imagined for (``future``) -> (M, L, H, W)."""
+        x = self.features(tokens)  # (M, hid, h_t, w_t) over the target extent
+        if self.fine is not None:
+            if fine is None:
+                raise ValueError("bev_decoder.fine is on: the decoder needs the fine map")
+            x = self.resize(x)
+            x = torch.cat([x, self.fine(x, fine, ego_corners, future)], dim=1)
+        return self.resize(self.head(x))
+
+    def resize(self, x: Tensor) -> Tensor:
+        if tuple(x.shape[-2:]) == tuple(self.cfg.output_size):
+            return x
+        return F.interpolate(x, self.cfg.output_size, mode="bilinear", align_corners=False)
+
+    def features(self, tokens: Tensor) -> Tensor:
+        """Tokens (M, h*w, c) -> upsampled features (M, hid, h_t, w_t) over the target extent."""
+        grid = tokens_to_grid(tokens, self.tokens_hw)
         if self.learned is not None:
-            x = self.head(self.learned(tokens_to_grid(tokens, self.tokens_hw)))  # over the target
-            if tuple(x.shape[-2:]) == tuple(self.cfg.output_size):
-                return x
-            return F.interpolate(x, self.cfg.output_size, mode="bilinear", align_corners=False)
-        x = self.reduce(self.bev_upscale(tokens_to_grid(tokens, self.tokens_hw)))  # (B, hid, h, w)
+            return self.learned(grid)
+        x = self.reduce(self.bev_upscale(grid))  # (M, hid, h, w)
         x = self.up1(F.interpolate(x, scale_factor=2.0, mode="bilinear", align_corners=False))
         x = F.interpolate(x, self.cfg.intermediate_size, mode="bilinear", align_corners=False)
-        x = self.up2(x)  # (B, hid, *intermediate_size) over the encoder extent
-        x = x[:, :, self.crop[0], self.crop[1]]  # (B, hid, h_t, w_t) over the target extent
-        x = self.head(x)  # (B, L, h_t, w_t)
-        return F.interpolate(x, self.cfg.output_size, mode="bilinear", align_corners=False)
+        x = self.up2(x)  # (M, hid, *intermediate_size) over the encoder extent
+        return x[:, :, self.crop[0], self.crop[1]]

@@ -63,3 +63,41 @@ def trajectory_distance(trajectories: Tensor, target: Tensor) -> Tensor:
     and the imitation target (wote_spec.md §8.1-8.2): (B, N, T, 3), (B, T, 3) -> (B, N)."""
     diff = trajectories - target[:, None]
     return diff.flatten(2).norm(dim=-1)
+
+
+def crop_slices(
+    size: tuple[int, int], extent: tuple[float, ...], target: tuple[float, ...]
+) -> tuple[slice, slice]:
+    """Pixel slices of ``size`` (covering ``extent``) that cover ``target`` (x0, x1, y0, y1)."""
+    out = []
+    for axis, n in enumerate(size):
+        lo, hi = extent[2 * axis], extent[2 * axis + 1]
+        t_lo, t_hi = target[2 * axis], target[2 * axis + 1]
+        if t_lo < lo or t_hi > hi:
+            raise ValueError(
+                f"BEV target extent {target} is not inside the encoder extent {extent}"
+            )
+        a = round((t_lo - lo) / (hi - lo) * n)
+        b = round((t_hi - lo) / (hi - lo) * n)
+        out.append(slice(a, max(b, a + 1)))
+    return out[0], out[1]
+
+
+def box_masks(corners: Tensor, size: tuple[int, int], extent_m: tuple[float, ...]) -> Tensor:
+    """Boxes (M, 4, 2) (FL, RL, RR, FR corners, metres) -> masks (M, H, W) of the pixels whose
+    centre is inside; rows follow x over [x0, x1), columns y over [y0, y1)."""
+    h, w = size
+    x0, x1, y0, y1 = extent_m
+    xs = x0 + (torch.arange(h, device=corners.device, dtype=corners.dtype) + 0.5) * (x1 - x0) / h
+    ys = y0 + (torch.arange(w, device=corners.device, dtype=corners.dtype) + 0.5) * (y1 - y0) / w
+    centre = corners.mean(1)  # (M, 2)
+    along = 0.5 * (corners[:, 0] + corners[:, 3] - corners[:, 1] - corners[:, 2])  # (M, 2)
+    across = 0.5 * (corners[:, 0] + corners[:, 1] - corners[:, 2] - corners[:, 3])
+    dx = xs[None, :, None] - centre[:, 0, None, None]  # (M, H, 1)
+    dy = ys[None, None, :] - centre[:, 1, None, None]  # (M, 1, W)
+
+    def within(axis: Tensor) -> Tensor:  # |d . axis| <= |axis|^2 / 2, d from the centre
+        proj = dx * axis[:, 0, None, None] + dy * axis[:, 1, None, None]  # (M, H, W)
+        return proj.abs() <= 0.5 * (axis**2).sum(-1)[:, None, None]
+
+    return within(along) & within(across)

@@ -5,7 +5,8 @@
     (B_t, a_t^i) -> world model, K recurrent steps -> B_{t+1..t+K}^i, a_{t+1..t+K}^i     (Eq. 2-3)
     reward model -> imitation + NC/DAC/EP/TTC/comfort -> r_final -> argmax               (Eq. 4-5)
     BEV semantic decoder on B_t and on the futures of the supervised subset              (Sec. 3.4)
-    (one decoder for both, as the authors; ``future_decoder='separate'``: one for the futures)
+    (one decoder for both, as the authors; ``future_decoder='separate'``: one for the futures;
+    ``bev_decoder.fine``: a fine path beside the tokens, wote.model.fine_bev)
 
 Train vs test (paper Sec. 4.3, wote_spec.md §10): in training the world and reward models score
 the *anchors* (the simulation rewards and future BEV targets exist for the anchors), optionally a
@@ -36,7 +37,7 @@ dict, so save them beside the checkpoint (the simulation-reward labels depend on
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 import torch
@@ -45,11 +46,11 @@ from torch import Tensor, nn
 from wote.model.analytic import AnalyticWorldModel
 from wote.model.backbones import BEVEncoderConfig, BEVStateEncoder
 from wote.model.bev_decoder import BEVDecoderConfig, BEVSemanticDecoder
+from wote.model.fine_bev import FinePerception
 from wote.model.layers import trajectory_distance
 from wote.model.resnet import LoadReport, load_torchvision_state_dict
 from wote.model.reward import RewardConfig, RewardModel, final_reward
 from wote.model.trajectory import TrajectoryConfig, TrajectoryEncoder, TrajectoryRefinement
-from wote.model.transfuser import TransFuserConfig
 from wote.model.world_model import BEVWorldModel, WorldModelConfig, splat_tokens
 
 SimulateEgo = Callable[[Tensor], Tensor]  # trajectories (B, M, T, 3) -> corners (B, M, K, 4, 2)
@@ -124,6 +125,11 @@ class WoTE(nn.Module):
         if cfg.future_decoder == "separate":
             self.future_bev_decoder = BEVSemanticDecoder(cfg.bev_decoder, c, hw, extent)
         self.future_pos_embedding = nn.Parameter(torch.randn(hw[0] * hw[1], c))
+        self.fine_perception: FinePerception | None = None
+        if cfg.bev_decoder.fine.enabled:
+            if cfg.bev_decoder.fine.ego_box and wm.enabled and not self.needs_ego_boxes:
+                raise ValueError("bev_decoder.fine.ego_box needs world_model.ego_pose: simulated")
+            self.fine_perception = FinePerception.build(cfg.encoder, cfg.bev_decoder, extent)
 
     def set_anchors(self, anchors: Tensor | np.ndarray) -> None:
         """Replace the trajectory anchors (N, T, 3); N may differ from training (paper Table 6)."""
@@ -227,12 +233,13 @@ class WoTE(nn.Module):
         action: Tensor,
         refined: Tensor,
         inputs: dict[str, Tensor | SimulateEgo | None],
-    ) -> tuple[Tensor, list[Tensor], Tensor, Tensor]:
+    ) -> tuple[Tensor, Tensor | None, list[Tensor], Tensor, Tensor]:
         """Trajectory evaluation: training scores the anchors (their action tokens are reused);
         test time re-encodes and scores the refined trajectories (or the anchors, by config).
         ``inputs``: 'anchor_corners' (B, M, K, 4, 2) of these anchors, 'simulate_ego',
         'analytic_base', 'score_anchors' (see the module docstring).
-        -> evaluated (B, M, T, 3), states K+1 x (B*M, hw, c), im (B, M), sim logits (B, M, 5)."""
+        -> evaluated (B, M, T, 3), the ego boxes the world model was given (B, M, K, 4, 2) or
+        None, states K+1 x (B*M, hw, c), im (B, M), sim logits (B, M, 5)."""
         corners = inputs.get("anchor_corners")
         if self.training or self.cfg.eval_trajectories == "anchors" or inputs["score_anchors"]:
             evaluated = anchors
@@ -251,7 +258,7 @@ class WoTE(nn.Module):
         states, im_logits, sim_logits = self.imagine_and_reward(
             bev, action, evaluated, corners, base
         )
-        return evaluated, states, im_logits, sim_logits
+        return evaluated, corners, states, im_logits, sim_logits
 
     def forward(
         self,
@@ -293,17 +300,22 @@ class WoTE(nn.Module):
             ].flatten(0, 1)
             for j in range(len(parts[0][6]))
         ]
+        corners = None  # (B, M, K, 4, 2): the ego boxes the futures were imagined for
+        if parts[0][7] is not None:
+            corners = torch.cat([p[7] for p in parts], dim=1)[:, order]
         reward = final_reward(im_logits, sim_logits, self.cfg.reward.weights)  # (B, M), Eq. 4
         chosen = reward.argmax(dim=1)  # (B,)
         trajectory = refined[torch.arange(b, device=refined.device), chosen]  # (B, T, 3)
 
-        bev_logits = future_logits = position = None
+        bev_logits = future_logits = position = fine = None
+        if return_bev and self.fine_perception is not None:
+            fine = self.fine_perception(features)  # (B, C_f, H, W)
         if return_bev:
-            bev_logits = self.bev_decoder(bev)  # (B, L, H, W)
+            bev_logits = self.bev_decoder(bev, fine)  # (B, L, H, W)
         if return_bev and targets is not None and "sampled_index" in targets:
             position = self._positions(index, targets["sampled_index"].long())  # (B, S)
             if isinstance(self.world_model, BEVWorldModel):
-                future_logits = self.decode_futures(states[1:], position, b)
+                future_logits = self.decode_futures(states[1:], position, fine, corners)
         return WoTEOutput(
             trajectory=trajectory,
             chosen_index=chosen,
@@ -338,28 +350,49 @@ class WoTE(nn.Module):
         inputs: dict,
     ) -> tuple:
         """Refinement and evaluation of the anchors ``index`` (B, M) -> anchors, refined,
-        offset scores, evaluated, im logits, sim logits (each (B, M, ...)) and the states."""
+        offset scores, evaluated, im logits, sim logits (each (B, M, ...)), the states and the
+        ego boxes (B, M, K, 4, 2) or None."""
         anchors = self.anchors[index]  # (B, M, T, 3)
         action, refined, offset_im_logits = self.propose(bev, status_token, anchors)
         if "anchor_ego_corners" in features:
             all_corners = features["anchor_ego_corners"]  # (B, N, K, 4, 2)
             rows = torch.arange(index.shape[0], device=index.device)[:, None]
             inputs = {**inputs, "anchor_corners": all_corners[rows, index]}
-        evaluated, states, im_logits, sim_logits = self.score(
+        evaluated, corners, states, im_logits, sim_logits = self.score(
             bev, status_token, anchors, action, refined, inputs
         )
-        return anchors, refined, offset_im_logits, evaluated, im_logits, sim_logits, states
+        return (
+            anchors,
+            refined,
+            offset_im_logits,
+            evaluated,
+            im_logits,
+            sim_logits,
+            states,
+            corners,
+        )
 
-    def decode_futures(self, futures: list[Tensor], position: Tensor, b: int) -> Tensor | None:
-        """Future states K x (B*M, hw, c), positions (B, S) -> logits (B, S, K, L, H, W)."""
+    def decode_futures(
+        self,
+        futures: list[Tensor],
+        position: Tensor,
+        fine: Tensor | None = None,
+        corners: Tensor | None = None,
+    ) -> Tensor | None:
+        """Future states K x (B*M, hw, c), positions (B, S), the fine map (B, C_f, H, W) and the
+        ego boxes (B, M, K, 4, 2) when the decoder has a fine path -> logits (B, S, K, L, H, W)."""
         if not futures:  # world model off: nothing to decode
             return None
-        k, (bm, hw, c), s = len(futures), futures[0].shape, position.shape[1]
-        fut = torch.stack(futures, dim=1).view(b, bm // b, k, hw, c)  # (B, M, K, hw, c)
-        fut = fut[torch.arange(b, device=position.device)[:, None], position]  # (B, S, K, hw, c)
-        tokens = (fut + self.future_pos_embedding).reshape(b * s * k, hw, c)
+        b, s = position.shape
+        k, (bm, hw, c) = len(futures), futures[0].shape
+        rows = torch.arange(b, device=position.device)[:, None]
+        fut = torch.stack(futures, dim=1).view(b, bm // b, k, hw, c)[rows, position]
+        tokens = (fut + self.future_pos_embedding).reshape(b * s * k, hw, c)  # (B*S*K, hw, c)
         decoder = self.bev_decoder if self.future_bev_decoder is None else self.future_bev_decoder
-        logits = decoder(tokens)
+        if fine is not None:  # the current scene under every future of its sample
+            fine = fine[:, None].expand(b, s * k, *fine.shape[1:]).flatten(0, 1)
+            corners = None if corners is None else corners[rows, position].flatten(0, 2)
+        logits = decoder(tokens, fine, corners, future=True)
         return logits.view(b, s, k, *logits.shape[1:])
 
     @staticmethod
@@ -368,45 +401,3 @@ class WoTE(nn.Module):
         if not bool(match.any(-1).all()):
             raise ValueError("targets['sampled_index'] holds anchors that were not scored")
         return match.float().argmax(-1)
-
-
-def paper_config(**overrides) -> WoTEConfig:
-    """The paper's sizes (wote_spec.md): ResNet-34 TransFuser, c = 256, 8x8 BEV, K = 2."""
-    return replace(WoTEConfig(), **overrides)
-
-
-def cpu_config(**overrides) -> WoTEConfig:
-    """The model of ``configs/cpu.yaml``: a tiny WoTE that trains on a laptop CPU (camera
-    3x64x256, LiDAR 2x128x128 -> 8x8 BEV tokens, BEV targets 64x128)."""
-    tf = TransFuserConfig(
-        image_layers=(1, 1, 1, 1),
-        lidar_layers=(1, 1, 1, 1),
-        image_width=16,
-        lidar_width=16,
-        image_anchors=(2, 8),
-        lidar_anchors=(8, 8),
-        lidar_last_stride=1,
-        n_layer=1,
-        block_exp=2,
-    )
-    cfg = WoTEConfig(
-        d_model=64,
-        tokens_hw=(8, 8),
-        encoder=BEVEncoderConfig(transfuser=tf),
-        trajectory=TrajectoryConfig(
-            te_hidden=64,
-            te_layers=1,
-            te_heads=4,
-            te_ffn=128,
-            refine_layers=1,
-            refine_heads=4,
-            refine_ffn=128,
-            offset_hidden=128,
-            score_hidden=32,
-        ),
-        world_model=WorldModelConfig(n_layer=1, n_head=4, d_ffn=128),
-        reward=RewardConfig(head_hidden=32),
-        bev_decoder=BEVDecoderConfig(output_size=(64, 128), hidden=16, intermediate_size=(16, 16)),
-        train_num_anchors=32,
-    )
-    return replace(cfg, **overrides)

@@ -1,0 +1,176 @@
+"""A fine BEV path for the semantic decoder (issue 13, item 3; not in the paper).
+
+The BEV state is an 8 x 8 grid of 8 m tokens; a car is 2 m x 4.5 m. Measured on the CPU preset,
+the decoder then draws its own input's vehicles at IoU 0.12 to 0.20 even when the input is the
+exact map (privileged raster), and the ego's future box at 0.2 to 0.3 though the model is told
+where it is. The fine path gives the decoder what the tokens cannot hold, at the target's
+resolution, and leaves the tokens, the world model and the reward model as they are:
+
+- ``FinePerception``: the encoder's own input (the LiDAR histogram, or the privileged raster)
+  cropped to the target extent and resampled to the target grid, through three 3 x 3 convolutions
+  (the third dilated) -> (B, C_f, H, W). It describes the current scene only.
+- ``warp`` (``flow``): for a future state the decoder predicts a flow field from the state's
+  upsampled tokens (zero-initialised, so it starts as the identity) and samples the fine map where
+  the flow points back to. Only the imagined tokens can say what moves where, so a vehicle drawn
+  away from its current place is the world model's imagination; ``flow = False`` or a zeroed flow
+  head leaves the current scene in place (the "nothing moves" reading of the same decoder).
+  The fine map is sampled with two blurred copies beside it (4 x and 16 x average pooling), so
+  the flow gets a gradient from content up to 8 m away, not only from the next pixel.
+- ``ego_box``: the ego box at the pose the world model is given (``world_model.ego_pose =
+  simulated``), rasterised on the target grid as one more input channel. The token splat puts the
+  action at that pose with 8 m cells; this is the same information at 0.5 m. The current map gets
+  an empty channel (its ego is where it always is, and the tokens draw it).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from wote.model.layers import box_masks, crop_slices
+
+if TYPE_CHECKING:
+    from wote.model.backbones import BEVEncoderConfig
+    from wote.model.bev_decoder import BEVDecoderConfig
+
+POOLS = (4, 16)  # the blurred copies the flow samples beside the fine map
+
+
+@dataclass(frozen=True)
+class FineBEVConfig:
+    channels: int = 0  # width of the fine path; 0: off (the authors' decoder)
+    flow: bool = True  # futures: sample the fine map along a flow decoded from the tokens
+    ego_box: bool = True  # futures: the given ego box as an input channel (needs ego corners)
+
+    @property
+    def enabled(self) -> bool:
+        return self.channels > 0
+
+    def head_channels(self) -> int:
+        """Channels the fine path adds in front of the decoder's head."""
+        if not self.enabled:
+            return 0
+        return self.channels * (1 + len(POOLS) if self.flow else 1) + int(self.ego_box)
+
+
+def conv_bn(c_in: int, c_out: int, dilation: int = 1) -> list[nn.Module]:
+    return [
+        nn.Conv2d(c_in, c_out, 3, 1, dilation, dilation=dilation, bias=False),
+        nn.BatchNorm2d(c_out),
+        nn.ReLU(True),
+    ]
+
+
+class FinePerception(nn.Module):
+    """features[key] (B, C_in, H_in, W_in) over ``source_m`` -> (B, C_f, H, W) over ``target_m``
+    on the ``output_size`` grid (crop, then bilinear resampling where the sizes differ)."""
+
+    def __init__(
+        self,
+        cfg: FineBEVConfig,
+        key: str,
+        in_channels: int,
+        source_m: tuple[float, float, float, float],
+        target_m: tuple[float, float, float, float],
+        output_size: tuple[int, int],
+    ):
+        super().__init__()
+        self.key, self.source_m, self.target_m = key, source_m, target_m
+        self.output_size = output_size
+        c = cfg.channels
+        self.net = nn.Sequential(*conv_bn(in_channels, c), *conv_bn(c, c), *conv_bn(c, c, 2))
+
+    @classmethod
+    def build(
+        cls, encoder: BEVEncoderConfig, decoder: BEVDecoderConfig, source_m: tuple[float, ...]
+    ) -> FinePerception:
+        """The fine path of ``decoder.fine`` over the input of ``encoder`` (LiDAR histogram, or
+        the privileged raster), which covers ``source_m``."""
+        key, in_channels = {
+            "transfuser": ("lidar", encoder.transfuser.lidar_channels),
+            "lidar": ("lidar", encoder.lidar.lidar_channels),
+            "bev_raster": ("bev_raster", encoder.bev_raster.in_channels),
+        }[encoder.kind]
+        return cls(
+            decoder.fine, key, in_channels, source_m, decoder.target_extent_m, decoder.output_size
+        )
+
+    def forward(self, features: dict[str, Tensor]) -> Tensor:
+        x = features[self.key].float()
+        rows, cols = crop_slices(tuple(x.shape[-2:]), self.source_m, self.target_m)
+        x = x[:, :, rows, cols]
+        if tuple(x.shape[-2:]) != tuple(self.output_size):
+            x = F.interpolate(x, self.output_size, mode="bilinear", align_corners=False)
+        return self.net(x)
+
+
+def with_blurred(fine: Tensor) -> Tensor:
+    """(M, C, H, W) -> (M, C * (1 + len(POOLS)), H, W): the map and its average-pooled copies
+    (window p, stride 1, same size), so that sampling it has a gradient p / 2 pixels away."""
+    copies = [fine]
+    for p in POOLS:
+        pad = (p // 2 - 1 + p % 2, p // 2, p // 2 - 1 + p % 2, p // 2)  # same size for any p
+        copies.append(F.avg_pool2d(F.pad(fine, pad, mode="replicate"), p, stride=1))
+    return torch.cat(copies, dim=1)
+
+
+def warp(fine: Tensor, flow: Tensor) -> Tensor:
+    """Sample fine (M, C, H, W) at each pixel's position plus flow (M, 2, H, W), in normalised
+    grid units (x: columns, y: rows, [-1, 1] across the map; zeros outside)."""
+    h, w = fine.shape[-2:]
+    rows = torch.linspace(-1 + 1 / h, 1 - 1 / h, h, device=fine.device, dtype=fine.dtype)
+    cols = torch.linspace(-1 + 1 / w, 1 - 1 / w, w, device=fine.device, dtype=fine.dtype)
+    base = torch.stack(torch.meshgrid(cols, rows, indexing="xy"), dim=-1)  # (H, W, 2) as (x, y)
+    grid = base[None] + flow.permute(0, 2, 3, 1)  # (M, H, W, 2)
+    return F.grid_sample(fine, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
+
+
+def ego_box_channel(
+    corners: Tensor | None,
+    m: int,
+    size: tuple[int, int],
+    target_m: tuple[float, ...],
+    like: Tensor,
+) -> Tensor:
+    """Ego boxes (M, 4, 2) -> their masks (M, 1, H, W) as ``like``'s dtype; None: zeros."""
+    if corners is None:
+        return like.new_zeros(m, 1, *size)
+    return box_masks(corners.to(like.dtype), size, target_m)[:, None].to(like.dtype)
+
+
+class FineHead(nn.Module):
+    """The decoder's fine inputs: upsampled token features x (M, hid, H, W), the fine map
+    (M, C_f, H, W) and optionally ego boxes (M, 4, 2) -> (M, head_channels, H, W)."""
+
+    def __init__(self, cfg: FineBEVConfig, hid: int, target_m: tuple[float, ...]):
+        super().__init__()
+        self.cfg, self.target_m = cfg, target_m
+        self.flow: nn.Conv2d | None = None
+        if cfg.flow:
+            self.flow = nn.Conv2d(hid, 2, 3, 1, 1)
+            nn.init.zeros_(self.flow.weight)
+            nn.init.zeros_(self.flow.bias)
+
+    def forward(self, x: Tensor, fine: Tensor, ego_corners: Tensor | None, future: bool) -> Tensor:
+        parts = [fine]
+        if self.flow is not None:
+            source = with_blurred(fine)
+            parts = [warp(source, self.flow(x)) if future else source]
+        if self.cfg.ego_box:
+            corners = ego_corners if future else None
+            parts.append(ego_box_channel(corners, x.shape[0], x.shape[-2:], self.target_m, x))
+        return torch.cat(parts, dim=1)
+
+
+def zero_flow(model: nn.Module) -> int:
+    """Zero every fine-path flow head in ``model``, so each future reads the current scene in
+    place (the "nothing moves" reading of a trained decoder); returns how many heads."""
+    heads = [m for m in model.modules() if isinstance(m, FineHead) and m.flow is not None]
+    for head in heads:
+        nn.init.zeros_(head.flow.weight)
+        nn.init.zeros_(head.flow.bias)
+    return len(heads)

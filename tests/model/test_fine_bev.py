@@ -1,0 +1,153 @@
+"""The decoder's fine path: blurred copies, flow warp, ego-box channel, crop, and WoTE wiring."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import pytest
+import torch
+
+from wote.model import WoTE, wote_loss
+from wote.model.fine_bev import (
+    POOLS,
+    FineBEVConfig,
+    FineHead,
+    FinePerception,
+    warp,
+    with_blurred,
+    zero_flow,
+)
+from wote.model.layers import box_masks
+
+TARGET = (0.0, 32.0, -32.0, 32.0)
+BOX = torch.tensor([[2.25, 1.0], [-2.25, 1.0], [-2.25, -1.0], [2.25, -1.0]])  # FL, RL, RR, FR
+
+
+def test_blurred_copies_keep_the_map_and_the_size():
+    fine = torch.rand(2, 3, 16, 32)
+    out = with_blurred(fine)
+    assert out.shape == (2, 3 * (1 + len(POOLS)), 16, 32)
+    torch.testing.assert_close(out[:, :3], fine)
+    const = with_blurred(torch.full((1, 1, 16, 32), 0.7))
+    torch.testing.assert_close(const, torch.full_like(const, 0.7))  # replicate padding
+    dot = torch.zeros(1, 1, 16, 32)
+    dot[0, 0, 8, 8] = 1.0
+    blurred = with_blurred(dot)
+    for i, p in enumerate(POOLS, start=1):  # each copy spreads the dot over p x p pixels
+        assert int((blurred[0, i] > 0).sum()) == p * p
+        torch.testing.assert_close(blurred[0, i].sum(), torch.tensor(1.0))
+
+
+def test_warp_zero_flow_is_identity_and_one_pixel_shifts():
+    fine = torch.rand(2, 4, 8, 16)
+    torch.testing.assert_close(warp(fine, torch.zeros(2, 2, 8, 16)), fine)
+    flow = torch.zeros(2, 2, 8, 16)
+    flow[:, 1] = 2.0 / 8  # y (rows): one pixel on
+    shifted = warp(fine, flow)
+    torch.testing.assert_close(shifted[:, :, :-1], fine[:, :, 1:])  # pixel r reads row r + 1
+    assert torch.all(shifted[:, :, -1] == 0)  # read from outside the map
+    flow = torch.zeros(2, 2, 8, 16)
+    flow[:, 0] = -2.0 / 16  # x (columns): one pixel back
+    torch.testing.assert_close(warp(fine, flow)[..., 1:], fine[..., :-1])
+
+
+def test_fine_head_ego_channel_only_under_futures():
+    cfg = FineBEVConfig(channels=3)
+    head = FineHead(cfg, hid=5, target_m=TARGET)
+    x, fine = torch.rand(2, 5, 16, 32), torch.rand(2, 3, 16, 32)
+    corners = BOX[None].expand(2, -1, -1) + torch.tensor([10.0, 0.0])
+    current = head(x, fine, None, future=False)
+    future = head(x, fine, corners, future=True)
+    assert current.shape == future.shape == (2, cfg.head_channels(), 16, 32)
+    assert cfg.head_channels() == 3 * (1 + len(POOLS)) + 1
+    assert torch.all(current[:, -1] == 0)
+    expected = box_masks(corners, (16, 32), TARGET).float()
+    assert expected.sum() > 0
+    torch.testing.assert_close(future[:, -1], expected)
+    # a fresh flow head is zero: the future reads the current scene where it is
+    torch.testing.assert_close(future[:, :-1], current[:, :-1])
+    plain = FineHead(FineBEVConfig(channels=3, flow=False, ego_box=False), 5, TARGET)
+    assert plain.flow is None and plain(x, fine, corners, True).shape[1] == 3
+
+
+def test_fine_perception_reads_only_the_target_extent():
+    torch.manual_seed(0)
+    cfg = FineBEVConfig(channels=4)
+    source = (-32.0, 32.0, -32.0, 32.0)  # LiDAR grid, rows along x from -32 m
+    path = FinePerception(cfg, "lidar", 2, source, TARGET, (16, 32)).eval()
+    lidar = torch.rand(1, 2, 32, 32)
+    out = path({"lidar": lidar})
+    assert out.shape == (1, 4, 16, 32)
+    behind = lidar.clone()
+    behind[:, :, :16] = torch.rand(1, 2, 16, 32)  # x < 0: outside the front-only target
+    torch.testing.assert_close(path({"lidar": behind}), out)
+    ahead = lidar.clone()
+    ahead[:, :, 16:] = 0.0
+    assert not torch.allclose(path({"lidar": ahead}), out)
+
+
+def anchor_corners(anchors: torch.Tensor, batch: int = 2) -> torch.Tensor:
+    """Axis-aligned ego boxes at each anchor's pose of steps 1 and 2 -> (B, N, K, 4, 2)."""
+    centre = anchors[:, [3, 7], :2]  # (N, K, 2)
+    return (centre[:, :, None] + BOX)[None].expand(batch, -1, -1, -1, -1).clone()
+
+
+def fine_config(kit, upsample: str = "learned", **fine):
+    cfg = kit.config()
+    decoder = replace(cfg.bev_decoder, upsample=upsample, fine=FineBEVConfig(channels=4, **fine))
+    wm = replace(cfg.world_model, ego_pose="simulated")
+    return replace(cfg, bev_decoder=decoder, world_model=wm)
+
+
+@pytest.mark.parametrize(
+    ("kind", "upsample"),
+    [("transfuser", "learned"), ("bev_raster", "learned"), ("transfuser", "bilinear")],
+)
+def test_wote_with_fine_path_trains_and_evaluates(kit, anchors, kind, upsample):
+    torch.manual_seed(0)
+    cfg = fine_config(kit, upsample)
+    cfg = replace(cfg, encoder=replace(cfg.encoder, kind=kind))
+    model = WoTE(cfg, anchors).train()
+    features, targets = kit.features(), kit.targets(anchors)
+    features["anchor_ego_corners"] = anchor_corners(anchors)
+    out = model(features, targets)
+    assert out.bev_logits.shape == (2, 8, *kit.bev)
+    assert out.future_bev_logits.shape == (2, 2, 2, 8, *kit.bev)
+    wote_loss(out, targets)["total"].backward()
+    assert model.bev_decoder.fine.flow.weight.grad.abs().sum() > 0  # imagined motion learns
+    assert model.fine_perception.net[0].weight.grad.abs().sum() > 0
+
+    model.eval()
+    calls = []
+
+    def simulate(trajectories: torch.Tensor) -> torch.Tensor:  # (B, M, T, 3) -> boxes
+        calls.append(trajectories.shape)
+        return trajectories[:, :, [3, 7], None, :2] + BOX
+
+    with torch.no_grad():
+        out = model(features, {"sampled_index": targets["sampled_index"]}, simulate_ego=simulate)
+    assert calls and out.future_bev_logits.shape == (2, 2, 2, 8, *kit.bev)
+
+
+def test_fine_ego_box_needs_the_simulated_pose(kit, anchors):
+    cfg = fine_config(kit)
+    planned = replace(cfg, world_model=replace(cfg.world_model, ego_pose="planned"))
+    with pytest.raises(ValueError, match="ego_box"):
+        WoTE(planned, anchors)
+    no_box = fine_config(kit, ego_box=False)
+    no_box = replace(no_box, world_model=replace(no_box.world_model, ego_pose="planned"))
+    assert WoTE(no_box, anchors).fine_perception is not None
+
+
+def test_decoder_without_its_fine_map_is_an_error(kit, anchors):
+    model = WoTE(fine_config(kit), anchors)
+    with pytest.raises(ValueError, match="fine map"):
+        model.bev_decoder(torch.zeros(1, 4, 32))
+
+
+def test_zero_flow_resets_trained_heads(kit, anchors):
+    model = WoTE(fine_config(kit), anchors)
+    torch.nn.init.normal_(model.bev_decoder.fine.flow.weight)
+    assert zero_flow(model) == 1
+    assert torch.all(model.bev_decoder.fine.flow.weight == 0)
+    assert zero_flow(WoTE(kit.config(), anchors)) == 0
