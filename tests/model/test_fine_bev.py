@@ -9,7 +9,6 @@ import torch
 
 from wote.model import WoTE, wote_loss
 from wote.model.fine_bev import (
-    POOLS,
     FineBEVConfig,
     FineHead,
     FinePerception,
@@ -24,16 +23,16 @@ BOX = torch.tensor([[2.25, 1.0], [-2.25, 1.0], [-2.25, -1.0], [2.25, -1.0]])  # 
 
 
 def test_blurred_copies_keep_the_map_and_the_size():
-    fine = torch.rand(2, 3, 16, 32)
-    out = with_blurred(fine)
-    assert out.shape == (2, 3 * (1 + len(POOLS)), 16, 32)
+    fine, pools = torch.rand(2, 3, 16, 32), (4, 16, 5)
+    out = with_blurred(fine, pools)
+    assert out.shape == (2, 3 * (1 + len(pools)), 16, 32)
     torch.testing.assert_close(out[:, :3], fine)
-    const = with_blurred(torch.full((1, 1, 16, 32), 0.7))
+    const = with_blurred(torch.full((1, 1, 16, 32), 0.7), pools)
     torch.testing.assert_close(const, torch.full_like(const, 0.7))  # replicate padding
     dot = torch.zeros(1, 1, 16, 32)
     dot[0, 0, 8, 8] = 1.0
-    blurred = with_blurred(dot)
-    for i, p in enumerate(POOLS, start=1):  # each copy spreads the dot over p x p pixels
+    blurred = with_blurred(dot, pools)
+    for i, p in enumerate(pools, start=1):  # each copy spreads the dot over p x p pixels
         assert int((blurred[0, i] > 0).sum()) == p * p
         torch.testing.assert_close(blurred[0, i].sum(), torch.tensor(1.0))
 
@@ -59,7 +58,7 @@ def test_fine_head_ego_channel_only_under_futures():
     current = head(x, fine, None, future=False)
     future = head(x, fine, corners, future=True)
     assert current.shape == future.shape == (2, cfg.head_channels(), 16, 32)
-    assert cfg.head_channels() == 3 * (1 + len(POOLS)) + 1
+    assert cfg.head_channels() == 3 * (1 + len(cfg.pools)) + 1
     assert torch.all(current[:, -1] == 0)
     expected = box_masks(corners, (16, 32), TARGET).float()
     assert expected.sum() > 0
@@ -151,3 +150,15 @@ def test_zero_flow_resets_trained_heads(kit, anchors):
     assert zero_flow(model) == 1
     assert torch.all(model.bev_decoder.fine.flow.weight == 0)
     assert zero_flow(WoTE(kit.config(), anchors)) == 0
+
+
+def test_blockwise_flow_is_constant_per_cell():
+    head = FineHead(FineBEVConfig(channels=2, flow_cell_px=4), hid=3, target_m=TARGET)
+    torch.nn.init.normal_(head.flow.weight)
+    flow = head.flow_field(torch.rand(1, 3, 16, 30))
+    assert flow.shape == (1, 2, 16, 30)
+    block = flow[0, :, 4:8, 8:12]
+    torch.testing.assert_close(block, block[:, :1, :1].expand_as(block))
+    assert not torch.allclose(flow[0, :, 0, 0], flow[0, :, 4, 8])
+    with pytest.raises(ValueError, match="flow_cell_px"):
+        FineBEVConfig(channels=2, flow_cell_px=0)

@@ -35,7 +35,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from wote.model.fine_bev import FineBEVConfig, FineHead
+from wote.model.backbones import BEVEncoderConfig
+from wote.model.fine_bev import FineBEVConfig, FineHead, FinePerception
 from wote.model.layers import crop_slices, tokens_to_grid
 
 
@@ -195,3 +196,18 @@ class BEVSemanticDecoder(nn.Module):
         x = F.interpolate(x, self.cfg.intermediate_size, mode="bilinear", align_corners=False)
         x = self.up2(x)  # (M, hid, *intermediate_size) over the encoder extent
         return x[:, :, self.crop[0], self.crop[1]]
+
+
+def build_fine_perception(
+    encoder: BEVEncoderConfig, decoder: BEVDecoderConfig, source_m: tuple[float, ...]
+) -> FinePerception:
+    """The fine path of ``decoder.fine`` over the input of ``encoder`` (the LiDAR histogram, or
+    the privileged raster), which covers ``source_m``."""
+    key, in_channels = {
+        "transfuser": ("lidar", encoder.transfuser.lidar_channels),
+        "lidar": ("lidar", encoder.lidar.lidar_channels),
+        "bev_raster": ("bev_raster", encoder.bev_raster.in_channels),
+    }[encoder.kind]
+    return FinePerception(
+        decoder.fine, key, in_channels, source_m, decoder.target_extent_m, decoder.output_size
+    )

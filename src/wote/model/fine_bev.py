@@ -14,8 +14,10 @@ resolution, and leaves the tokens, the world model and the reward model as they 
   the flow points back to. Only the imagined tokens can say what moves where, so a vehicle drawn
   away from its current place is the world model's imagination; ``flow = False`` or a zeroed flow
   head leaves the current scene in place (the "nothing moves" reading of the same decoder).
-  The fine map is sampled with two blurred copies beside it (4 x and 16 x average pooling), so
-  the flow gets a gradient from content up to 8 m away, not only from the next pixel.
+  The fine map is sampled with blurred copies beside it (``pools``: average pooling windows, 4
+  and 16 pixels by default), so the flow gets a gradient from content up to half the largest
+  window away, not only from the next pixel; ``flow_cell_px`` > 1 averages the flow over blocks
+  of that many pixels, so each block's motion is learned from all its pixels' gradients.
 - ``ego_box``: the ego box at the pose the world model is given (``world_model.ego_pose =
   simulated``), rasterised on the target grid as one more input channel. The token splat puts the
   action at that pose with 8 m cells; this is the same information at 0.5 m. The current map gets
@@ -25,7 +27,6 @@ resolution, and leaves the tokens, the world model and the reward model as they 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import torch
 import torch.nn.functional as F
@@ -33,18 +34,21 @@ from torch import Tensor, nn
 
 from wote.model.layers import box_masks, crop_slices
 
-if TYPE_CHECKING:
-    from wote.model.backbones import BEVEncoderConfig
-    from wote.model.bev_decoder import BEVDecoderConfig
-
-POOLS = (4, 16)  # the blurred copies the flow samples beside the fine map
-
 
 @dataclass(frozen=True)
 class FineBEVConfig:
     channels: int = 0  # width of the fine path; 0: off (the authors' decoder)
     flow: bool = True  # futures: sample the fine map along a flow decoded from the tokens
     ego_box: bool = True  # futures: the given ego box as an input channel (needs ego corners)
+    pools: tuple[int, ...] = (4, 16)  # windows (pixels) of the blurred copies the flow samples
+    flow_cell_px: int = 1  # the flow is constant over blocks of this many pixels (1: per pixel)
+
+    def __post_init__(self) -> None:
+        if self.flow_cell_px < 1 or any(p < 2 for p in self.pools):
+            raise ValueError(
+                f"bev_decoder.fine: flow_cell_px={self.flow_cell_px} must be >= 1 and "
+                f"pools={self.pools} >= 2"
+            )
 
     @property
     def enabled(self) -> bool:
@@ -54,7 +58,7 @@ class FineBEVConfig:
         """Channels the fine path adds in front of the decoder's head."""
         if not self.enabled:
             return 0
-        return self.channels * (1 + len(POOLS) if self.flow else 1) + int(self.ego_box)
+        return self.channels * (1 + len(self.pools) if self.flow else 1) + int(self.ego_box)
 
 
 def conv_bn(c_in: int, c_out: int, dilation: int = 1) -> list[nn.Module]:
@@ -84,21 +88,6 @@ class FinePerception(nn.Module):
         c = cfg.channels
         self.net = nn.Sequential(*conv_bn(in_channels, c), *conv_bn(c, c), *conv_bn(c, c, 2))
 
-    @classmethod
-    def build(
-        cls, encoder: BEVEncoderConfig, decoder: BEVDecoderConfig, source_m: tuple[float, ...]
-    ) -> FinePerception:
-        """The fine path of ``decoder.fine`` over the input of ``encoder`` (LiDAR histogram, or
-        the privileged raster), which covers ``source_m``."""
-        key, in_channels = {
-            "transfuser": ("lidar", encoder.transfuser.lidar_channels),
-            "lidar": ("lidar", encoder.lidar.lidar_channels),
-            "bev_raster": ("bev_raster", encoder.bev_raster.in_channels),
-        }[encoder.kind]
-        return cls(
-            decoder.fine, key, in_channels, source_m, decoder.target_extent_m, decoder.output_size
-        )
-
     def forward(self, features: dict[str, Tensor]) -> Tensor:
         x = features[self.key].float()
         rows, cols = crop_slices(tuple(x.shape[-2:]), self.source_m, self.target_m)
@@ -108,11 +97,11 @@ class FinePerception(nn.Module):
         return self.net(x)
 
 
-def with_blurred(fine: Tensor) -> Tensor:
-    """(M, C, H, W) -> (M, C * (1 + len(POOLS)), H, W): the map and its average-pooled copies
+def with_blurred(fine: Tensor, pools: tuple[int, ...] = (4, 16)) -> Tensor:
+    """(M, C, H, W) -> (M, C * (1 + len(pools)), H, W): the map and its average-pooled copies
     (window p, stride 1, same size), so that sampling it has a gradient p / 2 pixels away."""
     copies = [fine]
-    for p in POOLS:
+    for p in pools:
         pad = (p // 2 - 1 + p % 2, p // 2, p // 2 - 1 + p % 2, p // 2)  # same size for any p
         copies.append(F.avg_pool2d(F.pad(fine, pad, mode="replicate"), p, stride=1))
     return torch.cat(copies, dim=1)
@@ -158,12 +147,20 @@ class FineHead(nn.Module):
     def forward(self, x: Tensor, fine: Tensor, ego_corners: Tensor | None, future: bool) -> Tensor:
         parts = [fine]
         if self.flow is not None:
-            source = with_blurred(fine)
-            parts = [warp(source, self.flow(x)) if future else source]
+            source = with_blurred(fine, self.cfg.pools)
+            parts = [warp(source, self.flow_field(x)) if future else source]
         if self.cfg.ego_box:
             corners = ego_corners if future else None
             parts.append(ego_box_channel(corners, x.shape[0], x.shape[-2:], self.target_m, x))
         return torch.cat(parts, dim=1)
+
+    def flow_field(self, x: Tensor) -> Tensor:
+        """Token features (M, hid, H, W) -> flow (M, 2, H, W), blockwise for flow_cell_px > 1."""
+        flow, cell = self.flow(x), self.cfg.flow_cell_px
+        if cell == 1:
+            return flow
+        coarse = F.avg_pool2d(flow, cell, stride=cell, ceil_mode=True)
+        return F.interpolate(coarse, x.shape[-2:], mode="nearest")
 
 
 def zero_flow(model: nn.Module) -> int:

@@ -45,7 +45,7 @@ from torch import Tensor, nn
 
 from wote.model.analytic import AnalyticWorldModel
 from wote.model.backbones import BEVEncoderConfig, BEVStateEncoder
-from wote.model.bev_decoder import BEVDecoderConfig, BEVSemanticDecoder
+from wote.model.bev_decoder import BEVDecoderConfig, BEVSemanticDecoder, build_fine_perception
 from wote.model.fine_bev import FinePerception
 from wote.model.layers import trajectory_distance
 from wote.model.resnet import LoadReport, load_torchvision_state_dict
@@ -129,7 +129,7 @@ class WoTE(nn.Module):
         if cfg.bev_decoder.fine.enabled:
             if cfg.bev_decoder.fine.ego_box and wm.enabled and not self.needs_ego_boxes:
                 raise ValueError("bev_decoder.fine.ego_box needs world_model.ego_pose: simulated")
-            self.fine_perception = FinePerception.build(cfg.encoder, cfg.bev_decoder, extent)
+            self.fine_perception = build_fine_perception(cfg.encoder, cfg.bev_decoder, extent)
 
     def set_anchors(self, anchors: Tensor | np.ndarray) -> None:
         """Replace the trajectory anchors (N, T, 3); N may differ from training (paper Table 6)."""
