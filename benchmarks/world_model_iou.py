@@ -7,7 +7,8 @@ analytic world model's raster of the same proposals as the bar (issue 13, item 1
 
 ``--zero-flow`` (a decoder with ``bev_decoder.fine.flow``) zeroes the flow head first: the same
 checkpoint with the current scene left in place under every future, so the difference to the
-plain run is what the imagined motion adds.
+plain run is what the imagined motion adds. ``--flow-stats`` also prints how far the flow head
+moves the scene (mean and 95th percentile over pixels, metres) over the futures it decoded.
 """
 
 from __future__ import annotations
@@ -16,13 +17,30 @@ import argparse
 import json
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from wote.data.dataset import iter_scenes
 from wote.evaluation.learned import load_agent
 from wote.experiments.figures.imagination import iou_table_lines
 from wote.experiments.imagination import world_model_table
-from wote.model.fine_bev import zero_flow
+from wote.model.fine_bev import FineHead, zero_flow
+
+
+def record_flow(model: torch.nn.Module) -> list[torch.Tensor]:
+    """Hook every fine-path flow head: each decoded future appends its flow in metres
+    (M, 2, H, W) to the returned list."""
+    out: list[torch.Tensor] = []
+    for head in model.modules():
+        if isinstance(head, FineHead) and head.flow is not None:
+            x0, x1, y0, y1 = head.target_m
+            scale = torch.tensor([(y1 - y0) / 2, (x1 - x0) / 2])[None, :, None, None]
+
+            def hook(module, inputs, flow, scale=scale):
+                out.append(flow.detach().cpu() * scale)
+
+            head.flow.register_forward_hook(hook)
+    return out
 
 
 def main() -> None:
@@ -32,6 +50,7 @@ def main() -> None:
     parser.add_argument("--scenes", type=int, default=0, help="first N scenes (0 = all)")
     parser.add_argument("--out", type=Path)
     parser.add_argument("--zero-flow", action="store_true", help="zero the flow head (see above)")
+    parser.add_argument("--flow-stats", action="store_true", help="print the flow's size (above)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     scenes = [s for _, s, _, _ in iter_scenes(args.data)]
@@ -39,8 +58,15 @@ def main() -> None:
     agent = load_agent(args.checkpoint)
     if args.zero_flow and not zero_flow(agent.module.model):
         parser.error(f"--zero-flow: {args.checkpoint} has no bev_decoder.fine flow head")
+    flows = record_flow(agent.module.model) if args.flow_stats else []
     table = world_model_table({agent.config.agent: agent}, scenes)
     print("\n".join(iou_table_lines(table)))
+    if flows:
+        size = torch.cat([f.norm(dim=1).flatten() for f in flows]).numpy()
+        mean, p95 = size.mean(), np.percentile(size, 95)
+        print(f"flow over {len(flows)} decodes: mean {mean:.2f} m, p95 {p95:.2f} m")
+    elif args.flow_stats:
+        print("no flow head ran (no bev_decoder.fine flow in this checkpoint)")
     if args.out:
         args.out.write_text(json.dumps(table, indent=1))
 
