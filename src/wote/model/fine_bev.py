@@ -101,9 +101,10 @@ def with_blurred(fine: Tensor, pools: tuple[int, ...] = (4, 16)) -> Tensor:
     """(M, C, H, W) -> (M, C * (1 + len(pools)), H, W): the map and its average-pooled copies
     (window p, stride 1, same size), so that sampling it has a gradient p / 2 pixels away."""
     copies = [fine]
-    for p in pools:
+    for p in pools:  # a p x p box filter as two 1-D passes: 2p, not p^2, reads per pixel
         pad = (p // 2 - 1 + p % 2, p // 2, p // 2 - 1 + p % 2, p // 2)  # same size for any p
-        copies.append(F.avg_pool2d(F.pad(fine, pad, mode="replicate"), p, stride=1))
+        x = F.avg_pool2d(F.pad(fine, pad, mode="replicate"), (p, 1), stride=1)
+        copies.append(F.avg_pool2d(x, (1, p), stride=1))
     return torch.cat(copies, dim=1)
 
 
