@@ -65,6 +65,13 @@ def test_fine_head_ego_channel_only_under_futures():
     torch.testing.assert_close(future[:, -1], expected)
     # a fresh flow head is zero: the future reads the current scene where it is
     torch.testing.assert_close(future[:, :-1], current[:, :-1])
+    # one fine map per scene serves its futures (scene-major): as if each had its own copy
+    torch.nn.init.normal_(head.flow.weight)
+    x4, boxes4 = torch.rand(4, 5, 16, 32), corners.repeat_interleave(2, dim=0)
+    shared = head(x4, fine, boxes4, future=True)
+    torch.testing.assert_close(shared, head(x4, fine.repeat_interleave(2, dim=0), boxes4, True))
+    with pytest.raises(ValueError, match="3 maps for 2 scenes"):
+        head(x4[:3], fine, boxes4[:3], future=True)
     plain = FineHead(FineBEVConfig(channels=3, flow=False, ego_box=False), 5, TARGET)
     assert plain.flow is None and plain(x, fine, corners, True).shape[1] == 3
 

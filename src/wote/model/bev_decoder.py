@@ -171,8 +171,9 @@ class BEVSemanticDecoder(nn.Module):
         ego_corners: Tensor | None = None,
         future: bool = False,
     ) -> Tensor:
-        """tokens (M, h*w, c); with ``cfg.fine``: the fine map (M, C_f, H, W) of the current
-        scene, the ego boxes (M, 4, 2) the state was imagined for (``future``) -> (M, L, H, W)."""
+        """tokens (M, h*w, c); with ``cfg.fine``: the fine map (B, C_f, H, W) of the B current
+        scenes (M = B x R, scene-major), the ego boxes (M, 4, 2) the states were imagined for
+        (``future``) -> (M, L, H, W)."""
         x = self.features(tokens)  # (M, hid, h_t, w_t) over the target extent
         if self.fine is not None:
             if fine is None:

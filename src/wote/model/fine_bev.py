@@ -119,14 +119,10 @@ def warp(fine: Tensor, flow: Tensor) -> Tensor:
     return F.grid_sample(fine, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
 
 
-def ego_box_channel(
-    corners: Tensor | None,
-    m: int,
-    size: tuple[int, int],
-    target_m: tuple[float, ...],
-    like: Tensor,
-) -> Tensor:
-    """Ego boxes (M, 4, 2) -> their masks (M, 1, H, W) as ``like``'s dtype; None: zeros."""
+def ego_box_channel(corners: Tensor | None, like: Tensor, target_m: tuple[float, ...]) -> Tensor:
+    """Ego boxes (M, 4, 2) -> their masks (M, 1, H, W) on the grid and in the dtype of ``like``
+    (M, C, H, W); None: zeros."""
+    m, size = like.shape[0], tuple(like.shape[-2:])
     if corners is None:
         return like.new_zeros(m, 1, *size)
     return box_masks(corners.to(like.dtype), size, target_m)[:, None].to(like.dtype)
@@ -134,7 +130,8 @@ def ego_box_channel(
 
 class FineHead(nn.Module):
     """The decoder's fine inputs: upsampled token features x (M, hid, H, W), the fine map
-    (M, C_f, H, W) and optionally ego boxes (M, 4, 2) -> (M, head_channels, H, W)."""
+    (B, C_f, H, W) of the B scenes, M = B x R maps per scene in order (scene-major), and
+    optionally ego boxes (M, 4, 2) -> (M, head_channels, H, W)."""
 
     def __init__(self, cfg: FineBEVConfig, hid: int, target_m: tuple[float, ...]):
         super().__init__()
@@ -142,17 +139,23 @@ class FineHead(nn.Module):
         self.flow: nn.Conv2d | None = None
         if cfg.flow:
             self.flow = nn.Conv2d(hid, 2, 3, 1, 1)
+            self.zero_flow()
+
+    def zero_flow(self) -> None:
+        """The identity warp: the flow head's weights and bias to zero (its initial state)."""
+        if self.flow is not None:
             nn.init.zeros_(self.flow.weight)
             nn.init.zeros_(self.flow.bias)
 
     def forward(self, x: Tensor, fine: Tensor, ego_corners: Tensor | None, future: bool) -> Tensor:
-        parts = [fine]
-        if self.flow is not None:
-            source = with_blurred(fine, self.cfg.pools)
-            parts = [warp(source, self.flow_field(x)) if future else source]
+        source = with_blurred(fine, self.cfg.pools) if self.flow is not None else fine
+        repeats, rest = divmod(x.shape[0], fine.shape[0])  # blurred once per scene, then shared
+        if rest:
+            raise ValueError(f"fine path: {x.shape[0]} maps for {fine.shape[0]} scenes")
+        source = source.repeat_interleave(repeats, dim=0) if repeats > 1 else source
+        parts = [warp(source, self.flow_field(x)) if future and self.flow is not None else source]
         if self.cfg.ego_box:
-            corners = ego_corners if future else None
-            parts.append(ego_box_channel(corners, x.shape[0], x.shape[-2:], self.target_m, x))
+            parts.append(ego_box_channel(ego_corners if future else None, x, self.target_m))
         return torch.cat(parts, dim=1)
 
     def flow_field(self, x: Tensor) -> Tensor:
@@ -169,6 +172,5 @@ def zero_flow(model: nn.Module) -> int:
     place (the "nothing moves" reading of a trained decoder); returns how many heads."""
     heads = [m for m in model.modules() if isinstance(m, FineHead) and m.flow is not None]
     for head in heads:
-        nn.init.zeros_(head.flow.weight)
-        nn.init.zeros_(head.flow.bias)
+        head.zero_flow()
     return len(heads)

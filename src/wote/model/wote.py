@@ -389,8 +389,7 @@ class WoTE(nn.Module):
         fut = torch.stack(futures, dim=1).view(b, bm // b, k, hw, c)[rows, position]
         tokens = (fut + self.future_pos_embedding).reshape(b * s * k, hw, c)  # (B*S*K, hw, c)
         decoder = self.bev_decoder if self.future_bev_decoder is None else self.future_bev_decoder
-        if fine is not None:  # the current scene under every future of its sample
-            fine = fine[:, None].expand(b, s * k, *fine.shape[1:]).flatten(0, 1)
+        if fine is not None:  # the decoder shares each sample's fine map among its S*K futures
             corners = None if corners is None else corners[rows, position].flatten(0, 2)
         logits = decoder(tokens, fine, corners, future=True)
         return logits.view(b, s, k, *logits.shape[1:])
