@@ -12,6 +12,7 @@ from wote.model.fine_bev import (
     FineBEVConfig,
     FineHead,
     FinePerception,
+    flow_pixels,
     warp,
     with_blurred,
     zero_flow,
@@ -55,8 +56,9 @@ def test_fine_head_ego_channel_only_under_futures():
     head = FineHead(cfg, hid=5, target_m=TARGET)
     x, fine = torch.rand(2, 5, 16, 32), torch.rand(2, 3, 16, 32)
     corners = BOX[None].expand(2, -1, -1) + torch.tensor([10.0, 0.0])
-    current = head(x, fine, None, future=False)
-    future = head(x, fine, corners, future=True)
+    current, no_flow = head(x, fine, None, future=False)
+    future, flow = head(x, fine, corners, future=True)
+    assert no_flow is None and flow.shape == (2, 2, 16, 32)
     assert current.shape == future.shape == (2, cfg.head_channels(), 16, 32)
     assert cfg.head_channels() == 3 * (1 + len(cfg.pools)) + 1
     assert torch.all(current[:, -1] == 0)
@@ -68,12 +70,23 @@ def test_fine_head_ego_channel_only_under_futures():
     # one fine map per scene serves its futures (scene-major): as if each had its own copy
     torch.nn.init.normal_(head.flow.weight)
     x4, boxes4 = torch.rand(4, 5, 16, 32), corners.repeat_interleave(2, dim=0)
-    shared = head(x4, fine, boxes4, future=True)
-    torch.testing.assert_close(shared, head(x4, fine.repeat_interleave(2, dim=0), boxes4, True))
+    shared = head(x4, fine, boxes4, future=True)[0]
+    copied = head(x4, fine.repeat_interleave(2, dim=0), boxes4, True)[0]
+    torch.testing.assert_close(shared, copied)
     with pytest.raises(ValueError, match="3 maps for 2 scenes"):
         head(x4[:3], fine, boxes4[:3], future=True)
     plain = FineHead(FineBEVConfig(channels=3, flow=False, ego_box=False), 5, TARGET)
-    assert plain.flow is None and plain(x, fine, corners, True).shape[1] == 3
+    assert plain.flow is None and plain(x, fine, corners, True)[0].shape[1] == 3
+    assert plain(x, fine, corners, True)[1] is None
+
+
+def test_flow_pixels_match_the_warp():
+    fine = torch.rand(1, 1, 8, 16)
+    flow = torch.zeros(1, 2, 8, 16)
+    flow[:, 0], flow[:, 1] = -2.0 / 16, 2.0 / 8  # one column back, one row on
+    px = flow_pixels(flow)
+    torch.testing.assert_close(px[0, :, 0, 0], torch.tensor([1.0, -1.0]))  # (d_row, d_col)
+    torch.testing.assert_close(warp(fine, flow)[..., :-1, 1:], fine[..., 1:, :-1])
 
 
 def test_fine_perception_reads_only_the_target_extent():
@@ -119,6 +132,7 @@ def test_wote_with_fine_path_trains_and_evaluates(kit, anchors, kind, upsample):
     out = model(features, targets)
     assert out.bev_logits.shape == (2, 8, *kit.bev)
     assert out.future_bev_logits.shape == (2, 2, 2, 8, *kit.bev)
+    assert out.future_flow.shape == (2, 2, 2, 2, *kit.bev)  # pixels (d_row, d_col)
     wote_loss(out, targets)["total"].backward()
     assert model.bev_decoder.fine.flow.weight.grad.abs().sum() > 0  # imagined motion learns
     assert model.fine_perception.net[0].weight.grad.abs().sum() > 0

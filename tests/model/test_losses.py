@@ -7,8 +7,10 @@ import math
 import pytest
 import torch
 
+from wote.features.bev import BevClass
 from wote.model.losses import (
     WoTELossConfig,
+    flow_loss,
     focal_loss,
     imitation_target,
     sim_reward_bce,
@@ -189,6 +191,46 @@ def test_wote_loss_weights_and_keys():
     assert with_dice["total"].item() == pytest.approx(
         expected + 10 * 0.5 * with_dice["bev_dice"].item(), rel=1e-6
     )
+
+
+def test_flow_loss_weighs_agents_as_much_as_the_map():
+    classes = torch.ones(1, 2, 4, dtype=torch.long)  # road
+    classes[0, 0, 0] = int(BevClass.VEHICLE)
+    classes[0, 1, 3] = int(BevClass.EGO)
+    target = torch.zeros(1, 2, 2, 4)
+    target[0, :, 0, 0] = torch.tensor([-4.0, 0.0])  # the car came from 4 rows back
+    target[0, :, 0, 1] = float("nan")  # unknown (an object that entered the scene)
+    flow = torch.zeros(1, 2, 2, 4, requires_grad=True)
+    # the car's pixel: Huber(4) = 3.5; the five known road pixels (ego and NaN left out): 0
+    assert flow_loss(flow, target, classes).item() == pytest.approx(3.5)
+    moved = flow.detach().clone()
+    moved[0, 0, 0, 2] = 0.5  # one road pixel moves half a pixel: 0.125 over 5 pixels
+    moved[0, 0, 1, 3] = 10.0  # the ego's pixel does not count
+    assert flow_loss(moved, target, classes).item() == pytest.approx(3.5 + 0.125 / 5)
+    flow_loss(flow, target, classes).backward()
+    assert torch.isfinite(flow.grad).all() and flow.grad[0, 0, 0, 0] > 0  # towards -4
+
+
+def test_wote_loss_future_flow_term():
+    b, m, k, h, w = 2, 3, 2, 4, 5
+    flow = torch.randn(b, 2, k, 2, h, w)
+    out = zero_output(b, m, future_bev_logits=torch.randn(b, 2, k, 8, h, w), future_flow=flow)
+    targets = {
+        "trajectory": torch.zeros(b, 8, 3),
+        "future_bev_semantic": torch.randint(0, 8, (b, 2, k, h, w)),
+        "future_flow": torch.randn(b, k, 2, h, w),
+    }
+    assert "future_flow" not in wote_loss(out, targets)  # weight 0: left out
+    terms = wote_loss(out, targets, WoTELossConfig(future_flow_weight=0.5))
+    expected = flow_loss(
+        flow.flatten(0, 2),
+        targets["future_flow"][:, None].expand(-1, 2, -1, -1, -1, -1).flatten(0, 2),
+        targets["future_bev_semantic"].flatten(0, 2),
+    )
+    torch.testing.assert_close(terms["future_flow"], expected)
+    no_flow = zero_output(b, m, future_bev_logits=out.future_bev_logits)
+    with pytest.raises(ValueError, match="future_flow_weight"):
+        wote_loss(no_flow, targets, WoTELossConfig(future_flow_weight=0.5))
 
 
 def test_transfuser_baseline_loss():

@@ -25,6 +25,7 @@ from wote.model import (
     BEVEncoderConfig,
     BEVRasterEncoderConfig,
 )
+from wote.model.fine_bev import FineBEVConfig
 from wote.training.config import TrainConfig, check_config
 from wote.training.module import AgentModule
 from wote.training.trainer import TrainingData, resolve_anchors, train
@@ -121,6 +122,31 @@ def test_other_agents_train_and_drive(tiny, tmp_path, agent):
     assert ckpt.name == "best.ckpt"  # monitored on train/total_epoch without validation data
     plan = load_agent(ckpt, expected_agent=agent).plan(observe(make_scene()))
     assert plan.poses.shape == (1, 8, 3) and np.all(np.isfinite(plan.poses))
+
+
+def flow_config(cfg: TrainConfig, weight: float = 0.1) -> TrainConfig:
+    """``cfg`` with the fine path (simulated ego pose) and its flow supervised."""
+    m = cfg.model
+    decoder = replace(m.bev_decoder, upsample="learned", fine=FineBEVConfig(channels=2))
+    model = replace(
+        m, bev_decoder=decoder, world_model=replace(m.world_model, ego_pose="simulated")
+    )
+    return replace(cfg, model=model, loss=replace(cfg.loss, future_flow_weight=weight))
+
+
+def test_supervised_flow_trains_on_cached_targets(tiny, tmp_path):
+    cfg = flow_config(replace(tiny, data=replace(tiny.data, val_dataset="")))
+    data = TrainingData(cfg, resolve_anchors(cfg, make_anchors()), tmp_path / "cache")
+    data.prepare_data()
+    data.setup()
+    _, targets = data.sets["train"][0]
+    assert targets["future_flow"].shape == (2, 2, 16, 32)  # (K, 2, H, W), the world model's K
+    assert torch.isfinite(targets["future_flow"]).any()
+    train(cfg, tmp_path / "run", anchors=make_anchors())
+    header = (tmp_path / "run" / "metrics.csv").read_text().splitlines()[0]
+    assert "train/future_flow_epoch" in header
+    with pytest.raises(ConfigError, match="future_flow_weight"):
+        check_config(replace(cfg, model=tiny.model))  # no fine path to supervise
 
 
 def test_config_checks_name_the_fields(tiny):

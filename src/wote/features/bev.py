@@ -139,7 +139,7 @@ def bev_static_map(
     return out
 
 
-def _object_layers(config: BevConfig) -> list[tuple[int, tuple[int, ...]]]:
+def object_layers(config: BevConfig) -> list[tuple[int, tuple[int, ...]]]:
     """(label, categories) in painting order."""
     layers = [
         (int(BevClass.STATIC_OBJECT), tuple(int(c) for c in STATIC_CATEGORIES)),
@@ -157,7 +157,7 @@ def paint_objects(canvas: np.ndarray, boxes: ObjectBoxes, config: BevConfig = Be
         return
     corners = boxes.corners()
     grid = config.grid
-    for label, cats in _object_layers(config):
+    for label, cats in object_layers(config):
         sel = np.isin(boxes.category, cats)
         if sel.any():
             _, rows, cols = box_pixels(corners[sel], grid)

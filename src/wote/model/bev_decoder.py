@@ -36,7 +36,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from wote.model.backbones import BEVEncoderConfig
-from wote.model.fine_bev import FineBEVConfig, FineHead, FinePerception
+from wote.model.fine_bev import FineBEVConfig, FineHead, FinePerception, flow_pixels
 from wote.model.layers import crop_slices, tokens_to_grid
 
 
@@ -174,13 +174,26 @@ class BEVSemanticDecoder(nn.Module):
         """tokens (M, h*w, c); with ``cfg.fine``: the fine map (B, C_f, H, W) of the B current
         scenes (M = B x R, scene-major), the ego boxes (M, 4, 2) the states were imagined for
         (``future``) -> (M, L, H, W)."""
+        return self.decode(tokens, fine, ego_corners, future)[0]
+
+    def decode(
+        self,
+        tokens: Tensor,
+        fine: Tensor | None = None,
+        ego_corners: Tensor | None = None,
+        future: bool = False,
+    ) -> tuple[Tensor, Tensor | None]:
+        """:meth:`forward` and the fine path's flow (M, 2, H, W) in pixels (d_row, d_col) where
+        it has one (futures with ``fine.flow``), else None."""
         x = self.features(tokens)  # (M, hid, h_t, w_t) over the target extent
+        flow = None
         if self.fine is not None:
             if fine is None:
                 raise ValueError("bev_decoder.fine is on: the decoder needs the fine map")
             x = self.resize(x)
-            x = torch.cat([x, self.fine(x, fine, ego_corners, future)], dim=1)
-        return self.resize(self.head(x))
+            extra, flow = self.fine(x, fine, ego_corners, future)
+            x = torch.cat([x, extra], dim=1)
+        return self.resize(self.head(x)), None if flow is None else flow_pixels(flow)
 
     def resize(self, x: Tensor) -> Tensor:
         if tuple(x.shape[-2:]) == tuple(self.cfg.output_size):

@@ -14,6 +14,8 @@ resolution, and leaves the tokens, the world model and the reward model as they 
   the flow points back to. Only the imagined tokens can say what moves where, so a vehicle drawn
   away from its current place is the world model's imagination; ``flow = False`` or a zeroed flow
   head leaves the current scene in place (the "nothing moves" reading of the same decoder).
+  Learned through the sampling alone the flow stays near zero; ``loss.future_flow_weight``
+  supervises it with the logged objects' motion (:mod:`wote.labels.future_flow`).
   The fine map is sampled with blurred copies beside it (``pools``: average pooling windows, 4
   and 16 pixels by default), so the flow gets a gradient from content up to half the largest
   window away, not only from the next pixel; ``flow_cell_px`` > 1 averages the flow over blocks
@@ -147,16 +149,21 @@ class FineHead(nn.Module):
             nn.init.zeros_(self.flow.weight)
             nn.init.zeros_(self.flow.bias)
 
-    def forward(self, x: Tensor, fine: Tensor, ego_corners: Tensor | None, future: bool) -> Tensor:
+    def forward(
+        self, x: Tensor, fine: Tensor, ego_corners: Tensor | None, future: bool
+    ) -> tuple[Tensor, Tensor | None]:
+        """-> the head's extra inputs (M, head_channels, H, W) and, for futures with a flow, the
+        flow (M, 2, H, W) in normalised grid units (see :func:`warp`)."""
         source = with_blurred(fine, self.cfg.pools) if self.flow is not None else fine
         repeats, rest = divmod(x.shape[0], fine.shape[0])  # blurred once per scene, then shared
         if rest:
             raise ValueError(f"fine path: {x.shape[0]} maps for {fine.shape[0]} scenes")
         source = source.repeat_interleave(repeats, dim=0) if repeats > 1 else source
-        parts = [warp(source, self.flow_field(x)) if future and self.flow is not None else source]
+        flow = self.flow_field(x) if future and self.flow is not None else None
+        parts = [source if flow is None else warp(source, flow)]
         if self.cfg.ego_box:
             parts.append(ego_box_channel(ego_corners if future else None, x, self.target_m))
-        return torch.cat(parts, dim=1)
+        return torch.cat(parts, dim=1), flow
 
     def flow_field(self, x: Tensor) -> Tensor:
         """Token features (M, hid, H, W) -> flow (M, 2, H, W), blockwise for flow_cell_px > 1."""
@@ -165,6 +172,13 @@ class FineHead(nn.Module):
             return flow
         coarse = F.avg_pool2d(flow, cell, stride=cell, ceil_mode=True)
         return F.interpolate(coarse, x.shape[-2:], mode="nearest")
+
+
+def flow_pixels(flow: Tensor) -> Tensor:
+    """A flow (..., 2, H, W) in normalised grid units (x: columns, y: rows) -> pixels (d_row,
+    d_col), the units of :func:`wote.labels.future_flow.future_flow`."""
+    h, w = flow.shape[-2:]
+    return torch.stack([flow[..., 1, :, :] * (h / 2), flow[..., 0, :, :] * (w / 2)], dim=-3)
 
 
 def zero_flow(model: nn.Module) -> int:

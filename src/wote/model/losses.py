@@ -13,6 +13,8 @@ apply, wote_spec.md §8):
   the five metrics (= the authors' mean x 5);
 - ``bev`` / ``future_bev`` (Eq. 6): focal loss on the current and on the supervised future maps,
   optionally weighted per class (``bev_class_weights``);
+- ``future_flow`` (not in the paper, off by default): the fine path's flow against the logged
+  objects' motion (:func:`flow_loss`);
 - ``bev_dice`` / ``future_bev_dice`` (not in the paper, off by default): soft Dice of the same maps,
   one minus the mean over classes of 2 |P n T| / (|P| + |T|). A class weight w on the focal loss
   moves an uncertain pixel's optimum towards the class (with w = 10, a pixel that holds a vehicle
@@ -38,6 +40,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
+from wote.features.bev import BevClass
 from wote.model.layers import trajectory_distance, wrap_angle
 from wote.model.wote import WoTEOutput
 
@@ -60,6 +63,10 @@ class WoTELossConfig:
     # 0 leaves it out. Measured in benchmarks/RESULTS.md (issue 13): no gain in imagined agents
     # at the CPU preset's budget, and the ego is lost at 1.0
     bev_dice_weight: float = 0.0
+    # weight of the fine path's flow against the logged objects' motion (``future_flow``, not in
+    # the paper; needs bev_decoder.fine with a flow; 0 leaves it out): the mean Huber error in
+    # pixels over the agents' pixels plus the same over the rest of the map
+    future_flow_weight: float = 0.0
 
 
 def focal_loss(
@@ -97,6 +104,24 @@ def soft_dice_loss(logits: Tensor, target: Tensor, eps: float = 1.0) -> Tensor:
     inter = (prob * onehot).sum(dim=(0, 2, 3))  # (L,)
     total = prob.sum(dim=(0, 2, 3)) + onehot.sum(dim=(0, 2, 3))  # (L,)
     return 1 - ((2 * inter + eps) / (total + eps)).mean()
+
+
+def flow_loss(flow: Tensor, target: Tensor, classes: Tensor) -> Tensor:
+    """The fine path's flow against :func:`wote.labels.future_flow.future_flow`: flow, target
+    (N, 2, H, W) pixels (target NaN: unknown), the target maps' classes (N, H, W). The mean Huber
+    error (1 px) over the pixels of vehicles and pedestrians plus the mean over the other pixels
+    (the ego's excluded: the decoder is given its box), so that the few moving pixels weigh as
+    much as the still map."""
+    known = torch.isfinite(target).all(dim=1) & (classes != int(BevClass.EGO))  # (N, H, W)
+    agent = (classes == int(BevClass.VEHICLE)) | (classes == int(BevClass.PEDESTRIAN))
+    error = F.smooth_l1_loss(flow, torch.nan_to_num(target), reduction="none", beta=1.0).sum(
+        1
+    )  # (N, H, W)
+    total = flow.new_zeros(())
+    for group in (known & agent, known & ~agent):
+        if bool(group.any()):
+            total = total + error[group].mean()
+    return total
 
 
 def soft_cross_entropy(logits: Tensor, target_prob: Tensor) -> Tensor:
@@ -189,8 +214,35 @@ def wote_loss(
     if output.future_bev_logits is not None and "future_bev_semantic" in targets:
         future = supervised_future_maps(output.future_bev_logits, targets["future_bev_semantic"])
         _add_bev_terms(terms, weights, "future_bev", *future, cfg.future_bev_weight, cfg)
+    if cfg.future_flow_weight and "future_flow" in targets:
+        if output.future_flow is None or output.future_bev_logits is None:
+            raise ValueError(
+                "loss.future_flow_weight > 0 needs bev_decoder.fine with a flow and supervised "
+                "futures (targets['sampled_index'])"
+            )
+        terms["future_flow"] = flow_loss(*supervised_future_flow(output.future_flow, targets))
+        weights["future_flow"] = cfg.future_flow_weight
     terms["total"] = sum(weights[k] * v for k, v in terms.items())
     return terms
+
+
+def supervised_future_flow(
+    flow: Tensor, targets: Mapping[str, Tensor]
+) -> tuple[Tensor, Tensor, Tensor]:
+    """The flows a target supervises with their target and classes, flattened like
+    :func:`supervised_future_maps`: flow (B, S, K, 2, H, W), targets 'future_flow' (B, K_t, 2,
+    H, W) (the same for every anchor: the other agents follow the log) and
+    'future_bev_semantic' (B, S, K_t, H, W) -> (B*S*K_t, 2, H, W) x 2, (B*S*K_t, H, W)."""
+    target, classes = targets["future_flow"].float(), targets["future_bev_semantic"]
+    k, k_t = flow.shape[2], target.shape[1]
+    if k_t == 1 and k > 1:
+        flow = flow[:, :, -1:]
+    elif k_t != k or target.shape[-2:] != flow.shape[-2:]:
+        raise ValueError(
+            f"future_flow target {tuple(target.shape)} does not match the flow {tuple(flow.shape)}"
+        )
+    target = target[:, None].expand(-1, flow.shape[1], -1, -1, -1, -1)
+    return flow.flatten(0, 2), target.flatten(0, 2), classes.flatten(0, 2)
 
 
 def trajectory_loss(pred: Tensor, expert: Tensor) -> dict[str, Tensor]:

@@ -90,6 +90,7 @@ class WoTEOutput:
     final_reward: Tensor  # (B, M) Eq. 4
     bev_logits: Tensor | None = None  # (B, L, H, W) current BEV semantics
     future_bev_logits: Tensor | None = None  # (B, S, K, L, H, W) for targets['sampled_index']
+    future_flow: Tensor | None = None  # (B, S, K, 2, H, W) the fine path's flow, pixels
     sampled_position: Tensor | None = None  # (B, S) positions of sampled_index among the M
 
 
@@ -307,7 +308,7 @@ class WoTE(nn.Module):
         chosen = reward.argmax(dim=1)  # (B,)
         trajectory = refined[torch.arange(b, device=refined.device), chosen]  # (B, T, 3)
 
-        bev_logits = future_logits = position = fine = None
+        bev_logits = future_logits = future_flow = position = fine = None
         if return_bev and self.fine_perception is not None:
             fine = self.fine_perception(features)  # (B, C_f, H, W)
         if return_bev:
@@ -315,7 +316,8 @@ class WoTE(nn.Module):
         if return_bev and targets is not None and "sampled_index" in targets:
             position = self._positions(index, targets["sampled_index"].long())  # (B, S)
             if isinstance(self.world_model, BEVWorldModel):
-                future_logits = self.decode_futures(states[1:], position, fine, corners)
+                future = self.decode_futures(states[1:], position, fine, corners)
+                future_logits, future_flow = future if future is not None else (None, None)
         return WoTEOutput(
             trajectory=trajectory,
             chosen_index=chosen,
@@ -329,6 +331,7 @@ class WoTE(nn.Module):
             final_reward=reward,
             bev_logits=bev_logits,
             future_bev_logits=future_logits,
+            future_flow=future_flow,
             sampled_position=position,
         )
 
@@ -378,9 +381,10 @@ class WoTE(nn.Module):
         position: Tensor,
         fine: Tensor | None = None,
         corners: Tensor | None = None,
-    ) -> Tensor | None:
+    ) -> tuple[Tensor, Tensor | None] | None:
         """Future states K x (B*M, hw, c), positions (B, S), the fine map (B, C_f, H, W) and the
-        ego boxes (B, M, K, 4, 2) when the decoder has a fine path -> logits (B, S, K, L, H, W)."""
+        ego boxes (B, M, K, 4, 2) when the decoder has a fine path -> logits (B, S, K, L, H, W)
+        and the fine path's flow (B, S, K, 2, H, W) in pixels (None without one)."""
         if not futures:  # world model off: nothing to decode
             return None
         b, s = position.shape
@@ -391,8 +395,9 @@ class WoTE(nn.Module):
         decoder = self.bev_decoder if self.future_bev_decoder is None else self.future_bev_decoder
         if fine is not None:  # the decoder shares each sample's fine map among its S*K futures
             corners = None if corners is None else corners[rows, position].flatten(0, 2)
-        logits = decoder(tokens, fine, corners, future=True)
-        return logits.view(b, s, k, *logits.shape[1:])
+        logits, flow = decoder.decode(tokens, fine, corners, future=True)
+        flow = None if flow is None else flow.view(b, s, k, *flow.shape[1:])
+        return logits.view(b, s, k, *logits.shape[1:]), flow
 
     @staticmethod
     def _positions(index: Tensor, sampled: Tensor) -> Tensor:

@@ -21,7 +21,8 @@ shorter than 4 s; also listed in the manifest), and per scene ``"{i}/{name}"``:
   ``sim_rewards (N, 5)`` float32 (NC, DAC, EP, TTC, comfort), ``future_base (K, H, W)`` uint8 (map
   and logged objects at each future time, t0 frame, no ego), ``ego_corners (N, K, 4, 2)`` float64
   (each anchor's simulated ego box at those times) and ``rollout_poses (N, 41, 3)`` float32 (the
-  simulated rear-axle poses, scene frame; only with ``store_rollouts``).
+  simulated rear-axle poses, scene frame; only with ``store_rollouts``); with
+  ``future_flow`` also ``future_flow (K, 2, H, W)`` float16 (:mod:`wote.labels.future_flow`).
 
 :func:`wote.labels.future_bev.stamp_future_bev` (base + corners of the sampled anchors) gives
 exactly :func:`wote.features.bev.future_bev_maps` of their rollouts, without storing N maps a
@@ -59,6 +60,7 @@ from wote.labels.anchor_scores import (
 )
 from wote.labels.anchors import Anchors
 from wote.labels.future_bev import future_bev_parts
+from wote.labels.future_flow import future_flow
 from wote.labels.reactive import FutureAgentsConfig, anchor_agents, future_bases, score_with_agents
 from wote.labels.targets import TargetConfig, build_targets
 from wote.scoring.score import EvalConfig, score_scene, simulate_plans
@@ -82,6 +84,7 @@ class CacheSpec:
     anchors_hash: str = ""  # "" = no anchors: no sim rewards, no futures
     labels: str = ""  # "computed" or "precomputed:<anchor scores folder>"
     sim: FutureAgentsConfig = field(default_factory=FutureAgentsConfig)  # the other agents
+    future_flow: bool = False  # cache the futures' flow targets (wote.labels.future_flow)
 
     def input_spec(self) -> InputSpec:
         """How the model's inputs are built (the part of the spec inference needs too)."""
@@ -158,6 +161,9 @@ def _scene_arrays(scene: Scene, task: _PartTask) -> dict[str, np.ndarray]:
         out["future_base"], out["ego_corners"] = future_bev_parts(
             scene, states, spec.future_times_s, spec.targets.bev, spec.scoring.sim.dt_s
         )
+    if spec.future_times_s and spec.future_flow:
+        flow = future_flow(scene, spec.future_times_s, spec.targets.bev)
+        out["future_flow"] = flow.astype(np.float16)
     if spec.store_rollouts:
         out["rollout_poses"] = states[..., :3].astype(np.float32)
     return out
@@ -258,6 +264,11 @@ def build_cache(
         raise ValueError("build_cache: pass the anchors whose hash the spec holds")
     if anchors is not None and anchors.hash != spec.anchors_hash:
         raise ValueError("build_cache: the anchors differ from those the spec was made with")
+    if spec.future_flow and spec.sim.agents != "log_replay":
+        raise ValidationError(
+            f"CacheSpec.future_flow with sim.agents={spec.sim.agents!r}: the flow target follows "
+            "the log; reactive agents' flow is not built yet"
+        )
     if anchors is not None and spec.labels.startswith("precomputed"):
         check_label_config(anchor_scores, spec.scoring)
         if spec.sim.agents != "log_replay":

@@ -105,6 +105,11 @@ def future_times(config: TrainConfig) -> tuple[float, ...]:
     return tuple(round((k + 1) * step * PLAN_DT_S, 6) for k in range(wm.num_steps))
 
 
+def supervises_flow(config: TrainConfig) -> bool:
+    """Whether the fine path's flow is supervised (the cache then holds ``future_flow``)."""
+    return config.agent == "wote" and config.loss.future_flow_weight > 0
+
+
 def uses_anchors(config: TrainConfig) -> bool:
     return config.agent in ("wote", "wote_analytic", "model_free")
 
@@ -170,6 +175,17 @@ def check_config(config: TrainConfig) -> None:
         errors.append(
             f"model.train_num_anchors={m.train_num_anchors} must exceed data.num_sampled="
             f"{d.num_sampled} (the expert's anchor is scored too)"
+        )
+    fine = m.bev_decoder.fine
+    if supervises_flow(config) and not (times and fine.enabled and fine.flow):
+        errors.append(
+            f"loss.future_flow_weight={config.loss.future_flow_weight} supervises the fine "
+            "path's flow: needs model.bev_decoder.fine.channels > 0, fine.flow and a world model"
+        )
+    if supervises_flow(config) and d.sim.agents != "log_replay":
+        errors.append(
+            f"loss.future_flow_weight with data.sim.agents={d.sim.agents!r}: the flow target "
+            "follows the log (log_replay); reactive agents' flow is not built yet"
         )
     if config.optim.optimizer not in ("adam", "adamw"):
         errors.append(f"optim.optimizer: {config.optim.optimizer!r} is not adam or adamw")

@@ -15,7 +15,9 @@ future times, F raster frames, L = 8 BEV classes):
   scores of :mod:`wote.labels.anchor_scores`, or, without them, scored in the cache build by the
   same evaluation path); with future times ``sampled_index (S,)`` int64 and ``future_bev_semantic
   (S, K_t, H, W)`` uint8: the BEV at each time with the ego box where the **simulator** took the ego
-  tracking that anchor (LQR + bicycle, log-replay agents), not the raw anchor pose on the log.
+  tracking that anchor (LQR + bicycle, log-replay agents), not the raw anchor pose on the log;
+  with ``spec.future_flow`` also ``future_flow (K_t, 2, H, W)`` float32, where each future pixel's
+  content was at t0 (pixels; NaN unknown; :mod:`wote.labels.future_flow`).
   Label maps stay uint8 here (less to move between processes); the trainer makes them long.
   With ``ego_corners`` the features also hold ``anchor_ego_corners (N, K, 4, 2)`` float32: each
   anchor's ego box where the simulator takes it from the current state (what the car can compute
@@ -94,10 +96,15 @@ class DataConfig:
 
 
 def make_spec(
-    data: DataConfig, inputs: tuple[str, ...], future_times_s: tuple[float, ...], anchors=None
+    data: DataConfig,
+    inputs: tuple[str, ...],
+    future_times_s: tuple[float, ...],
+    anchors=None,
+    future_flow: bool = False,
 ) -> CacheSpec:
     """The cache spec of a run: ``inputs`` the model reads (subset of ``INPUTS``), the future
-    BEV times, and the :class:`~wote.labels.anchors.Anchors` (None: no anchor targets at all)."""
+    BEV times, the :class:`~wote.labels.anchors.Anchors` (None: no anchor targets at all) and
+    whether the futures' flow targets are cached (:mod:`wote.labels.future_flow`)."""
     unknown = set(inputs) - set(INPUTS)
     if unknown:
         raise ValueError(f"inputs: unknown {sorted(unknown)}; known {INPUTS}")
@@ -121,6 +128,7 @@ def make_spec(
         anchors.hash if anchors is not None else "",
         labels,
         data.sim,
+        future_flow and anchors is not None and bool(future_times_s),
     )
 
 
@@ -228,6 +236,8 @@ class TrainingDataset(Dataset):
                 future = stamp_future_bev(base, corners[sampled], bev)
             targets["sampled_index"] = torch.from_numpy(sampled)
             targets["future_bev_semantic"] = torch.from_numpy(future)
+            if self.spec.future_flow:  # the same for every anchor (log-replay agents)
+                targets["future_flow"] = torch.from_numpy(get("future_flow").astype(np.float32))
         return features, targets
 
 

@@ -44,6 +44,7 @@ from wote.training.config import (
     future_times,
     model_inputs,
     needs_ego_boxes,
+    supervises_flow,
     uses_anchors,
 )
 from wote.training.dataset import EpochSampler, TrainingDataset, make_spec, prepare_cache
@@ -56,7 +57,13 @@ class TrainingData(L.LightningDataModule):
     def __init__(self, config: TrainConfig, anchors: Anchors | None, cache_root: Path):
         super().__init__()
         self.config, self.anchors, self.cache_root = config, anchors, cache_root
-        self.spec = make_spec(config.data, model_inputs(config), future_times(config), anchors)
+        self.spec = make_spec(
+            config.data,
+            model_inputs(config),
+            future_times(config),
+            anchors,
+            supervises_flow(config),
+        )
         self.sources = {"train": config.data.dataset, "val": config.data.val_dataset}
         self.sets: dict[str, TrainingDataset] = {}
 
