@@ -9,6 +9,8 @@ analytic world model's raster of the same proposals as the bar (issue 13, item 1
 checkpoint with the current scene left in place under every future, so the difference to the
 plain run is what the imagined motion adds. ``--flow-stats`` also prints how far the flow head
 moves the scene (mean and 95th percentile over pixels, metres) over the futures it decoded.
+With a flow, the end-point error of the flow on the vehicles' pixels against the logged motion
+(``wote.labels.future_flow``) is printed beside that of a zero flow (``flow`` in the JSON).
 """
 
 from __future__ import annotations
@@ -61,6 +63,10 @@ def main() -> None:
     flows = record_flow(agent.module.model) if args.flow_stats else []
     table = world_model_table({agent.config.agent: agent}, scenes)
     print("\n".join(iou_table_lines(table)))
+    for name, metrics in table.get("flow", {}).items():  # the flow against the logged motion
+        for metric, by_time in metrics.items():
+            cells = ", ".join(f"{t} {'-' if v is None else f'{v:.2f}'}" for t, v in by_time.items())
+            print(f"{name} flow {metric}: {cells}")
     if flows:
         size = torch.cat([f.norm(dim=1).flatten() for f in flows]).numpy()
         mean, p95 = size.mean(), np.percentile(size, 95)

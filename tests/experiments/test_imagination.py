@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from wote.experiments.figures.imagination import iou_table_lines
-from wote.experiments.imagination import IoUCounter
+from wote.experiments.imagination import FlowCounter, IoUCounter
 from wote.features.bev import BevClass
 
 
@@ -23,3 +23,21 @@ def test_iou_pools_pixels_over_proposals_and_times():
     assert result["pedestrian"] == {"2s": None, "4s": None}
     lines = iou_table_lines({"wote": result, "meta": {}})
     assert lines[2].startswith("| wote | 0.50 | 0.89 | - | - |")
+    flow = {"wote": {"vehicle_epe_m": {"2s": 1.0}}}
+    assert iou_table_lines({"wote": result, "flow": flow}) == lines  # not a model row
+
+
+def test_flow_error_on_vehicle_pixels_beside_the_zero_flow():
+    c = FlowCounter((2.0,), pixel_m=0.5)
+    maps = np.zeros((1, 1, 2, 2), np.uint8)
+    maps[0, 0, 0] = BevClass.VEHICLE  # two vehicle pixels, one of them unknown
+    target = np.zeros((1, 2, 2, 2), np.float32)
+    target[0, :, 0, 0] = [-6.0, 8.0]  # 10 px = 5 m
+    target[0, :, 0, 1] = np.nan
+    target[0, :, 1, 1] = [3.0, 0.0]  # not a vehicle pixel: not counted
+    flow = np.zeros((1, 1, 2, 2, 2), np.float32)
+    flow[0, 0, :, 0, 0] = [-6.0, 4.0]  # 4 px short: 2 m
+    c.add(flow, target, maps)
+    r = c.result()
+    assert r["vehicle_epe_m"] == {"2s": 2.0} and r["vehicle_zero_flow_epe_m"] == {"2s": 5.0}
+    assert r["moving_epe_m"] == {"2s": 2.0} and r["moving_zero_flow_epe_m"] == {"2s": 5.0}

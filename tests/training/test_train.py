@@ -20,6 +20,7 @@ from wote.core.observation import observe
 from wote.core.types import Trajectory
 from wote.evaluation.learned import load_agent
 from wote.experiments.figures.curves import plot_curves
+from wote.experiments.imagination import world_model_iou
 from wote.model import (
     BEVDecoderConfig,
     BEVEncoderConfig,
@@ -142,9 +143,14 @@ def test_supervised_flow_trains_on_cached_targets(tiny, tmp_path):
     _, targets = data.sets["train"][0]
     assert targets["future_flow"].shape == (2, 2, 16, 32)  # (K, 2, H, W), the world model's K
     assert torch.isfinite(targets["future_flow"]).any()
-    train(cfg, tmp_path / "run", anchors=make_anchors())
+    ckpt = train(cfg, tmp_path / "run", anchors=make_anchors())
     header = (tmp_path / "run" / "metrics.csv").read_text().splitlines()[0]
     assert "train/future_flow_epoch" in header
+    scene = make_scene()  # the lead car 10 m ahead, 1 m left: on the 2 m pixels' centres
+    scene = replace(scene, agents=replace(scene.agents, xy_m=scene.agents.xy_m - [20.0, -1.0]))
+    flow = world_model_iou(load_agent(ckpt), [scene], num_random=2)["flow"]
+    assert set(flow) >= {"vehicle_epe_m", "vehicle_zero_flow_epe_m"}
+    assert flow["vehicle_zero_flow_epe_m"]["2s"] > 0  # the lead car moves
     with pytest.raises(ConfigError, match="future_flow_weight"):
         check_config(replace(cfg, model=tiny.model))  # no fine path to supervise
 

@@ -21,7 +21,9 @@ selects (and of its random anchors), the bar the learned world model has to clea
 trajectories.
 
 ``world_model.json``: ``{model: {class: {"2s": iou, "4s": iou}}}`` for the classes
-``CLASSES`` (road for reference), plus ``"meta"`` (scenes, proposals a scene, seed).
+``CLASSES`` (road for reference), plus ``"meta"`` (scenes, proposals a scene, seed) and, for
+models whose decoder has a fine-path flow, ``"flow"``: ``{model: {metric: {"2s": metres}}}``, the
+flow's end-point error on the vehicles against the logged motion (:class:`FlowCounter`).
 """
 
 from __future__ import annotations
@@ -44,6 +46,7 @@ from wote.features.analytic import (
     simulated_ego_corners,
 )
 from wote.features.bev import BevClass, future_bev_maps
+from wote.labels.future_flow import future_flow
 from wote.scoring.score import simulate_plans
 from wote.training.config import future_times
 
@@ -101,38 +104,84 @@ def analytic_futures(scene: Scene, trajectories: np.ndarray, agent: LearnedAgent
     return analytic_future_maps(base, corners, bev)
 
 
+class FlowCounter:
+    """End-point error (metres) of the fine path's flow against the logged motion
+    (:func:`wote.labels.future_flow.future_flow`) on the vehicles' target pixels, per time,
+    beside the error of a zero flow (nothing moves); ``moving``: pixels whose target moves more
+    than ``moving_m``."""
+
+    def __init__(self, times_s: Sequence[float], pixel_m: float, moving_m: float = 0.5):
+        self.times, self.pixel_m, self.moving_m = tuple(times_s), pixel_m, moving_m
+        self.sums = np.zeros((4, len(self.times)))  # flow, zero, flow moving, zero moving
+        self.counts = np.zeros((2, len(self.times)))  # all, moving
+
+    def add(self, flow: np.ndarray, target: np.ndarray, maps: np.ndarray) -> None:
+        """``flow (S, K, 2, H, W)`` pixels, ``target (K, 2, H, W)`` (NaN: unknown), the target
+        maps ``(S, K, H, W)``."""
+        known = (maps == BevClass.VEHICLE) & np.isfinite(target).all(1)[None]  # (S, K, H, W)
+        goal = np.nan_to_num(target)[None]
+        error = np.linalg.norm(flow - goal, axis=2) * self.pixel_m  # (S, K, H, W)
+        still = np.linalg.norm(goal, axis=2) * self.pixel_m  # the zero flow's error
+        moving = known & (still > self.moving_m)
+        for row, mask in ((0, known), (2, moving)):
+            self.sums[row] += np.where(mask, error, 0).sum(axis=(0, 2, 3))
+            self.sums[row + 1] += np.where(mask, still, 0).sum(axis=(0, 2, 3))
+            self.counts[row // 2] += mask.sum(axis=(0, 2, 3))
+
+    def result(self) -> dict[str, dict[str, float | None]]:
+        names = (
+            "vehicle_epe_m",
+            "vehicle_zero_flow_epe_m",
+            "moving_epe_m",
+            "moving_zero_flow_epe_m",
+        )
+        return {
+            name: {
+                f"{t:g}s": float(self.sums[i, k] / n) if (n := self.counts[i // 2, k]) else None
+                for k, t in enumerate(self.times)
+            }
+            for i, name in enumerate(names)
+        }
+
+
 @torch.no_grad()
 def proposals_and_predictions(
     agent: LearnedAgent, scene: Scene, anchor_index: np.ndarray | None
-) -> tuple[np.ndarray, np.ndarray | None, int]:
+) -> tuple[np.ndarray, np.ndarray | None, int, np.ndarray | None]:
     """The evaluated trajectories ``(S, T, 3)`` of the chosen proposal (first) and of the
     anchors ``anchor_index`` ``(R,)``, the learned world model's decoded futures ``(S, K, H, W)``
-    (None for the analytic agent) and the chosen anchor's index."""
+    (None for the analytic agent), the chosen anchor's index and the fine path's flow
+    ``(S, K, 2, H, W)`` in pixels (None without one)."""
     out = agent.run([observe(scene)])
     chosen = int(out.anchor_index[0, out.chosen_index[0]])
     picked = [chosen, *([] if anchor_index is None else anchor_index.tolist())]
     position = torch.tensor(picked, device=out.anchor_index.device)  # index = arange at test
     evaluated = out.evaluated_trajectories[0, position].double().cpu().numpy()
     if agent.config.agent != "wote":
-        return evaluated, None, chosen
-    targets = {"sampled_index": position[None]}
-    decoded = agent.run([observe(scene)], targets, return_bev=True).future_bev_logits
-    return evaluated, decoded[0].argmax(2).cpu().numpy().astype(np.uint8), chosen
+        return evaluated, None, chosen, None
+    out = agent.run([observe(scene)], {"sampled_index": position[None]}, return_bev=True)
+    decoded = out.future_bev_logits[0].argmax(2).cpu().numpy().astype(np.uint8)
+    flow = None if out.future_flow is None else out.future_flow[0].float().cpu().numpy()
+    return evaluated, decoded, chosen, flow
 
 
 def world_model_iou(
     agent: LearnedAgent, scenes: Sequence[Scene], num_random: int = 4, seed: int = 0
 ) -> dict[str, dict]:
     """``{"selected": {class: {time: iou}}, "random_anchors": {...}}`` of one agent (``wote``:
-    its decoded futures; ``wote_analytic``: its input rasters) over ``scenes``."""
-    times = future_times(agent.config)
+    its decoded futures; ``wote_analytic``: its input rasters) over ``scenes``; with a fine-path
+    flow also ``"flow"``: :class:`FlowCounter` over all the proposals."""
+    times, bev = future_times(agent.config), agent.config.data.targets.bev
     counters = {k: IoUCounter(times) for k in ("selected", "random_anchors", "a_sel", "a_rand")}
+    flows = FlowCounter(times, bev.pixel_size_m)
     n = agent.module.model.anchors.shape[0]
     for i, scene in enumerate(scenes):
         draw = np.random.default_rng([seed, i]).choice(n, min(num_random, n), replace=False)
-        evaluated, predicted, _ = proposals_and_predictions(agent, scene, draw)
+        evaluated, predicted, _, flow = proposals_and_predictions(agent, scene, draw)
         analytic = analytic_futures(scene, evaluated, agent)
         target = simulated_futures(scene, evaluated, agent)
+        if flow is not None:
+            flows.add(flow, future_flow(scene, times, bev), target)
         if predicted is None:  # the analytic agent: its prediction is its input raster
             predicted = analytic
         counters["selected"].add(predicted[:1], target[:1])
@@ -143,6 +192,8 @@ def world_model_iou(
     if agent.config.agent == "wote":  # the analytic bar on exactly these proposals
         out["analytic_selected"] = counters["a_sel"].result()
         out["analytic_random_anchors"] = counters["a_rand"].result()
+    if flows.counts.any():
+        out["flow"] = flows.result()
     return out
 
 
@@ -158,6 +209,8 @@ def world_model_table(
         if "analytic_selected" in result:
             table[f"analytic@{name}"] = result["analytic_selected"]
             table[f"analytic@{name}/random_anchors"] = result["analytic_random_anchors"]
+        if "flow" in result:
+            table.setdefault("flow", {})[name] = result["flow"]
     table["meta"] = {
         "scenes": len(scenes),
         "random_anchors_per_scene": num_random,

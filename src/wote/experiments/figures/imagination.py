@@ -34,7 +34,7 @@ def plot_imagination(
 ) -> None:
     """The scene with ``plans`` (name -> plan) and WoTE's imagined vs analytic vs simulated
     future BEV of its chosen proposal at each time (see the module docstring)."""
-    evaluated, predicted, _ = proposals_and_predictions(wote, scene, None)
+    evaluated, predicted, _, _ = proposals_and_predictions(wote, scene, None)
     simulated = simulated_futures(scene, evaluated[:1], wote)[0]  # (K, H, W)
     analytic = analytic_futures(scene, evaluated[:1], wote)[0]
     times, bev = future_times(wote.config), wote.config.data.targets.bev
@@ -63,7 +63,7 @@ def plot_imagination(
 
 def iou_table_lines(table: dict) -> list[str]:
     """Markdown of ``world_model.json``: one row a model, one column a class and time."""
-    models = [k for k in table if k not in ("meta", "run")]
+    models = [k for k in table if k not in ("meta", "run", "flow")]
     if not models:
         return []
     classes = list(table[models[0]])
