@@ -1,5 +1,5 @@
 """The backward-flow target of the fine BEV path: a car's pixels point to where the same point of
-the car was at t0, the empty scene stays, a newcomer is unknown."""
+the car was at t0, the empty scene stays, a newcomer and the place a car left are unknown."""
 
 from __future__ import annotations
 
@@ -24,12 +24,15 @@ def test_lead_car_flows_back_along_its_motion():
     assert flow.shape == (2, 2, 64, 64) and flow.dtype == np.float32
     states = np.zeros((1, 41, 3))  # an ego that stays at the origin (its box is not in the flow)
     maps = future_bev_maps(scene, states, (2.0, 4.0), BEV)[0]
+    now = future_bev_maps(scene, states, (0.0,), BEV)[0, 0]
     for k, shift_m in enumerate((12.0, 24.0)):
         car = maps[k] == BevClass.VEHICLE
         assert car.sum() > 4
         np.testing.assert_allclose(flow[k, 0][car], -shift_m, atol=1e-4)
         np.testing.assert_allclose(flow[k, 1][car], 0.0, atol=1e-4)
-        still = ~car & (maps[k] != BevClass.STATIC_OBJECT)
+        left = ~car & (now == BevClass.VEHICLE)  # where the car was and no longer is
+        assert left.sum() > 4 and np.all(np.isnan(flow[k][:, left]))
+        still = ~car & ~left & (maps[k] != BevClass.STATIC_OBJECT)
         assert np.all(flow[k][:, still] == 0)
     # the cone stays: its pixels are known and zero
     cone = maps[0] == BevClass.STATIC_OBJECT

@@ -8,9 +8,11 @@ supervises the flow directly from the log:
 * a pixel covered at time t by a logged object that is also in the log at t0 gets the
   displacement (rows, columns of the target grid) to the same point of that object at t0: the
   object's rigid motion, inverted;
-* a pixel no object covers at t gets 0 (the scene there stays where it is);
-* a pixel covered by an object that is not in the log at t0 (it entered the scene) is NaN:
-  nothing in the current scene is its source.
+* a pixel no object covers at t or at t0 gets 0 (the scene there stays where it is);
+* NaN (unknown) where nothing in the current scene is the source: a pixel covered by an object
+  that is not in the log at t0 (it entered the scene), and a pixel an object covered at t0 but
+  none covers at t (the object moved away; sampling the current scene in place would draw it
+  again, and what lay under it is not in the current scene).
 
 Objects overlap as :func:`wote.features.bev.paint_objects` paints them (the last layer wins), so
 the flow belongs to the class the target map shows. The other agents follow the log (the
@@ -29,7 +31,7 @@ import numpy as np
 from wote.core.raster import box_pixels
 from wote.core.types import Scene, ValidationError
 from wote.features.bev import BevConfig, object_layers
-from wote.sensors.common import ego_pose, object_boxes
+from wote.sensors.common import ObjectBoxes, ego_pose, object_boxes
 
 
 def future_flow(scene: Scene, times_s: Sequence[float], bev: BevConfig = BevConfig()) -> np.ndarray:
@@ -48,9 +50,11 @@ def future_flow(scene: Scene, times_s: Sequence[float], bev: BevConfig = BevConf
     slot = np.full(len(scene.agents.category), -1, np.int64)  # agent -> its row in ``now``
     slot[now.index] = np.arange(len(now))
     centres = grid.pixel_centres()  # (H, W, 2)
+    covered_now = covered(now, bev)
     flow = np.zeros((len(frames), 2, *grid.shape), np.float32)
     for k, f in enumerate(frames):  # a handful of times
         later = object_boxes(scene, int(f), origin)
+        flow[k][:, covered_now & ~covered(later, bev)] = np.nan  # left behind: no source
         corners = later.corners()
         for _, cats in object_layers(bev):
             sel = np.flatnonzero(np.isin(later.category, cats))
@@ -69,3 +73,13 @@ def future_flow(scene: Scene, times_s: Sequence[float], bev: BevConfig = BevConf
             d[~seen] = np.nan
             flow[k, :, rows, cols] = d
     return flow
+
+
+def covered(boxes: ObjectBoxes, bev: BevConfig) -> np.ndarray:
+    """``(H, W)`` bool: the pixels any of the painted objects ``boxes`` cover."""
+    mask = np.zeros(bev.grid.shape, bool)
+    painted = np.isin(boxes.category, [c for _, cats in object_layers(bev) for c in cats])
+    if painted.any():
+        _, rows, cols = box_pixels(boxes.corners()[painted], bev.grid)
+        mask[rows, cols] = True
+    return mask
