@@ -79,6 +79,11 @@ def test_turning_car_points_into_its_current_box_and_a_newcomer_is_unknown():
     assert np.abs(flow[1][known]).max() > 1.0  # it moved sideways too
     newcomer = car & ~np.isfinite(flow[0])
     assert newcomer.sum() >= 4 and np.all(np.isnan(flow[:, newcomer]))
+    # no object at all at t0: every object pixel later is unknown, the rest stays
+    valid = scene.agents.valid.copy()
+    valid[: scene.t0_index + 1] = False
+    alone = future_flow(replace(scene, agents=replace(scene.agents, valid=valid)), (2.0,), BEV)[0]
+    assert np.all(np.isnan(alone[:, car])) and np.all(alone[:, ~car] == 0)
 
 
 def test_times_past_the_log_name_the_scene():

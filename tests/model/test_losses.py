@@ -228,6 +228,18 @@ def test_wote_loss_future_flow_term():
         targets["future_bev_semantic"].flatten(0, 2),
     )
     torch.testing.assert_close(terms["future_flow"], expected)
+    last = {**targets, "future_flow": targets["future_flow"][:, -1:]}
+    last["future_bev_semantic"] = targets["future_bev_semantic"][:, :, -1:]
+    got = wote_loss(out, last, WoTELossConfig(future_flow_weight=0.5))["future_flow"]
+    expected = flow_loss(
+        flow[:, :, -1].flatten(0, 1),
+        last["future_flow"].expand(-1, 2, -1, -1, -1).flatten(0, 1),
+        last["future_bev_semantic"].flatten(0, 2),
+    )
+    torch.testing.assert_close(got, expected)
+    small = {**targets, "future_flow": targets["future_flow"][..., :3, :]}
+    with pytest.raises(ValueError, match="does not match"):
+        wote_loss(out, small, WoTELossConfig(future_flow_weight=0.5))
     no_flow = zero_output(b, m, future_bev_logits=out.future_bev_logits)
     with pytest.raises(ValueError, match="future_flow_weight"):
         wote_loss(no_flow, targets, WoTELossConfig(future_flow_weight=0.5))

@@ -64,15 +64,24 @@ def future_flow(scene: Scene, times_s: Sequence[float], bev: BevConfig = BevConf
             box = sel[owner]
             src = slot[later.index[box]]  # (P,) row in ``now``, -1: not in the log at t0
             seen = src >= 0
-            p = centres[rows, cols] - later.center_m[box]  # (P, 2), relative to the box centre
-            turn = now.heading_rad[src] - later.heading_rad[box]
-            c, s = np.cos(turn), np.sin(turn)
-            p0 = np.stack([c * p[:, 0] - s * p[:, 1], s * p[:, 0] + c * p[:, 1]], -1)
-            p0 += now.center_m[src]
-            d = (p0 - centres[rows, cols]) / grid.pixel_size_m  # (P, 2) rows, cols
-            d[~seen] = np.nan
-            flow[k, :, rows, cols] = d
+            d = np.full((len(box), 2), np.nan)  # (P, 2) rows, cols
+            d[seen] = source_shift(
+                centres[rows[seen], cols[seen]], later, box[seen], now, src[seen]
+            )
+            flow[k, :, rows, cols] = d / grid.pixel_size_m
     return flow
+
+
+def source_shift(
+    xy: np.ndarray, later: ObjectBoxes, i: np.ndarray, now: ObjectBoxes, j: np.ndarray
+) -> np.ndarray:
+    """``(P, 2)`` metres from points ``xy (P, 2)`` on boxes ``later[i]`` to the same points of the
+    same objects' boxes ``now[j]`` (the rigid motion undone)."""
+    p = xy - later.center_m[i]
+    turn = now.heading_rad[j] - later.heading_rad[i]
+    c, s = np.cos(turn), np.sin(turn)
+    p0 = np.stack([c * p[:, 0] - s * p[:, 1], s * p[:, 0] + c * p[:, 1]], -1) + now.center_m[j]
+    return p0 - xy
 
 
 def covered(boxes: ObjectBoxes, bev: BevConfig) -> np.ndarray:

@@ -235,12 +235,11 @@ def supervised_future_flow(
     'future_bev_semantic' (B, S, K_t, H, W) -> (B*S*K_t, 2, H, W) x 2, (B*S*K_t, H, W)."""
     target, classes = targets["future_flow"].float(), targets["future_bev_semantic"]
     k, k_t = flow.shape[2], target.shape[1]
-    if k_t == 1 and k > 1:
-        flow = flow[:, :, -1:]
-    elif k_t != k or target.shape[-2:] != flow.shape[-2:]:
+    if k_t not in (1, k) or target.shape[-3:] != flow.shape[-3:]:
         raise ValueError(
             f"future_flow target {tuple(target.shape)} does not match the flow {tuple(flow.shape)}"
         )
+    flow = flow[:, :, -1:] if k_t == 1 < k else flow  # a single target: the last step
     target = target[:, None].expand(-1, flow.shape[1], -1, -1, -1, -1)
     return flow.flatten(0, 2), target.flatten(0, 2), classes.flatten(0, 2)
 
