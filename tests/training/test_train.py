@@ -20,6 +20,7 @@ from wote.core.observation import observe
 from wote.core.types import Trajectory
 from wote.evaluation.learned import load_agent
 from wote.experiments.figures.curves import plot_curves
+from wote.experiments.figures.imagination import plot_imagination
 from wote.experiments.imagination import world_model_iou
 from wote.model import (
     BEVDecoderConfig,
@@ -148,9 +149,12 @@ def test_supervised_flow_trains_on_cached_targets(tiny, tmp_path):
     assert "train/future_flow_epoch" in header
     scene = make_scene()  # the lead car 10 m ahead, 1 m left: on the 2 m pixels' centres
     scene = replace(scene, agents=replace(scene.agents, xy_m=scene.agents.xy_m - [20.0, -1.0]))
-    flow = world_model_iou(load_agent(ckpt), [scene], num_random=2)["flow"]
+    agent = load_agent(ckpt)
+    flow = world_model_iou(agent, [scene], num_random=2)["flow"]
     assert set(flow) >= {"vehicle_epe_m", "vehicle_zero_flow_epe_m"}
     assert flow["vehicle_zero_flow_epe_m"]["2s"] > 0  # the lead car moves
+    plot_imagination(scene, agent, {"wote": agent.plan(observe(scene))}, tmp_path / "flow.png")
+    assert (tmp_path / "flow.png").stat().st_size > 0  # with the flow's arrows
     with pytest.raises(ConfigError, match="future_flow_weight"):
         check_config(replace(cfg, model=tiny.model))  # no fine path to supervise
 

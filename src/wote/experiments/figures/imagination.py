@@ -4,7 +4,9 @@
 proposal, at each world-model time, three BEV maps side by side: what the learned world model
 imagines (argmax of its decoded future BEV), what the analytic world model is fed (the map, a
 constant-velocity forecast of the observed objects, the simulated ego box), and the BEV of the
-proposal's simulated rollout (the target: ego by LQR + bicycle, objects from the log).
+proposal's simulated rollout (the target: ego by LQR + bicycle, objects from the log). With a
+fine-path flow, arrows on the imagined and on the simulated vehicles point to where each pixel's
+content was at t0: the decoder's flow, and the logged motion (:mod:`wote.labels.future_flow`).
 """
 
 from __future__ import annotations
@@ -12,6 +14,8 @@ from __future__ import annotations
 import io
 from pathlib import Path
 
+import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
@@ -24,6 +28,8 @@ from wote.experiments.imagination import (
     proposals_and_predictions,
     simulated_futures,
 )
+from wote.features.bev import BevClass, BevConfig
+from wote.labels.future_flow import future_flow
 from wote.training.config import future_times
 
 PLAN_COLOURS = {"wote": "red", "model_free": "tab:blue", "wote_analytic": "tab:purple"}
@@ -34,10 +40,13 @@ def plot_imagination(
 ) -> None:
     """The scene with ``plans`` (name -> plan) and WoTE's imagined vs analytic vs simulated
     future BEV of its chosen proposal at each time (see the module docstring)."""
-    evaluated, predicted, _, _ = proposals_and_predictions(wote, scene, None)
+    evaluated, predicted, _, flow = proposals_and_predictions(wote, scene, None)
     simulated = simulated_futures(scene, evaluated[:1], wote)[0]  # (K, H, W)
     analytic = analytic_futures(scene, evaluated[:1], wote)[0]
     times, bev = future_times(wote.config), wote.config.data.targets.bev
+    arrows = {}  # column -> (K, 2, H, W) flow drawn on its vehicles: where each pixel was at t0
+    if flow is not None:
+        arrows = {0: flow[0], 2: future_flow(scene, times, bev)}
     fig = Figure(figsize=(11.0, 3.0 + 2.4 * len(times)))
     FigureCanvasAgg(fig)
     grid = fig.add_gridspec(1 + len(times), 3, height_ratios=[1.6] + [1.0] * len(times))
@@ -53,6 +62,8 @@ def plot_imagination(
             img = simulated[k] if maps is None else maps[0][k]
             a = fig.add_subplot(grid[1 + k, j])
             plot_bev(img, ax=a, config=bev, legend=(k == 0 and j == 0))
+            if j in arrows:
+                plot_flow(arrows[j][k], img == BevClass.VEHICLE, bev, a)
             agree = "" if maps is None else f", {float((img == simulated[k]).mean()):.0%} agree"
             a.set_title(f"t = {t:g} s, {what}{agree}", fontsize=8)
     buf = io.BytesIO()
@@ -76,3 +87,30 @@ def iou_table_lines(table: dict) -> list[str]:
             f"| {m} | " + " | ".join("-" if v is None else f"{v:.2f}" for v in cells) + " |"
         )
     return lines
+
+
+def plot_flow(
+    flow: np.ndarray, mask: np.ndarray, bev: BevConfig, ax: Axes, spacing_m: float = 1.5
+) -> None:
+    """Arrows from the pixels ``mask (H, W)`` (about every ``spacing_m``) to where a backward
+    flow ``(2, H, W)`` (pixels d_row, d_col; NaN skipped) says their content was at t0."""
+    step = max(round(spacing_m / bev.pixel_size_m), 1)
+    keep = np.zeros_like(mask)
+    keep[step // 2 :: step, step // 2 :: step] = True
+    rows, cols = np.nonzero(keep & mask & np.isfinite(flow).all(0))
+    if not len(rows):
+        return
+    xy = bev.grid.pixel_centres()[rows, cols]  # (P, 2) x forward, y left
+    d = flow[:, rows, cols] * bev.pixel_size_m  # (2, P) metres along x, y
+    ax.quiver(
+        xy[:, 1],
+        xy[:, 0],
+        d[1],
+        d[0],
+        angles="xy",
+        scale_units="xy",
+        scale=1.0,
+        color="k",
+        width=0.004,
+        zorder=5,
+    )
