@@ -207,6 +207,7 @@ def test_flow_loss_weighs_agents_as_much_as_the_map():
     moved[0, 0, 0, 2] = 0.5  # one road pixel moves half a pixel: 0.125 over 5 pixels
     moved[0, 0, 1, 3] = 10.0  # the ego's pixel does not count
     assert flow_loss(moved, target, classes).item() == pytest.approx(3.5 + 0.125 / 5)
+    assert flow_loss(moved, target, classes, map_weight=0.0).item() == pytest.approx(3.5)
     flow_loss(flow, target, classes).backward()
     assert torch.isfinite(flow.grad).all() and flow.grad[0, 0, 0, 0] > 0  # towards -4
 

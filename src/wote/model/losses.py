@@ -65,8 +65,10 @@ class WoTELossConfig:
     bev_dice_weight: float = 0.0
     # weight of the fine path's flow against the logged objects' motion (``future_flow``, not in
     # the paper; needs bev_decoder.fine with a flow; 0 leaves it out): the mean Huber error in
-    # pixels over the agents' pixels plus the same over the rest of the map
+    # pixels over the agents' pixels plus future_flow_map_weight x the same over the rest of the
+    # map (0: the flow is free off the agents, e.g. smooth around a moving car)
     future_flow_weight: float = 0.0
+    future_flow_map_weight: float = 1.0
 
 
 def focal_loss(
@@ -106,21 +108,21 @@ def soft_dice_loss(logits: Tensor, target: Tensor, eps: float = 1.0) -> Tensor:
     return 1 - ((2 * inter + eps) / (total + eps)).mean()
 
 
-def flow_loss(flow: Tensor, target: Tensor, classes: Tensor) -> Tensor:
+def flow_loss(flow: Tensor, target: Tensor, classes: Tensor, map_weight: float = 1.0) -> Tensor:
     """The fine path's flow against :func:`wote.labels.future_flow.future_flow`: flow, target
     (N, 2, H, W) pixels (target NaN: unknown), the target maps' classes (N, H, W). The mean Huber
-    error (1 px) over the pixels of vehicles and pedestrians plus the mean over the other pixels
-    (the ego's excluded: the decoder is given its box), so that the few moving pixels weigh as
-    much as the still map."""
+    error (1 px) over the pixels of vehicles and pedestrians plus ``map_weight`` x the mean over
+    the other pixels (the ego's excluded: the decoder is given its box), so that the few moving
+    pixels weigh as much as the still map."""
     known = torch.isfinite(target).all(dim=1) & (classes != int(BevClass.EGO))  # (N, H, W)
     agent = (classes == int(BevClass.VEHICLE)) | (classes == int(BevClass.PEDESTRIAN))
     error = F.smooth_l1_loss(flow, torch.nan_to_num(target), reduction="none", beta=1.0).sum(
         1
     )  # (N, H, W)
     total = flow.new_zeros(())
-    for group in (known & agent, known & ~agent):
-        if bool(group.any()):
-            total = total + error[group].mean()
+    for group, weight in ((known & agent, 1.0), (known & ~agent, map_weight)):
+        if weight and bool(group.any()):
+            total = total + weight * error[group].mean()
     return total
 
 
@@ -220,7 +222,8 @@ def wote_loss(
                 "loss.future_flow_weight > 0 needs bev_decoder.fine with a flow and supervised "
                 "futures (targets['sampled_index'])"
             )
-        terms["future_flow"] = flow_loss(*supervised_future_flow(output.future_flow, targets))
+        flows = supervised_future_flow(output.future_flow, targets)
+        terms["future_flow"] = flow_loss(*flows, cfg.future_flow_map_weight)
         weights["future_flow"] = cfg.future_flow_weight
     terms["total"] = sum(weights[k] * v for k, v in terms.items())
     return terms
