@@ -89,3 +89,26 @@ def test_turning_car_points_into_its_current_box_and_a_newcomer_is_unknown():
 def test_times_past_the_log_name_the_scene():
     with pytest.raises(ValidationError, match="hand_built"):
         future_flow(make_scene(num_frames=40), (4.0,), BEV)
+
+
+def test_forward_flow_moves_the_current_car_to_where_it_goes():
+    scene = make_scene()
+    flow = future_flow(scene, (2.0, 4.0), BEV, motion="forward")
+    now = future_bev_maps(scene, np.zeros((1, 41, 3)), (0.0,), BEV)[0, 0]
+    car = now == BevClass.VEHICLE
+    for k, shift_m in enumerate((12.0, 24.0)):
+        np.testing.assert_allclose(flow[k, 0][car], shift_m, atol=1e-4)
+        assert np.all(flow[k][:, ~car] == 0)
+    turning = turning_scene()  # the turner's t0 pixels land inside its box at 2 s
+    flow = future_flow(turning, (2.0,), BEV, motion="forward")[0]
+    now = future_bev_maps(turning, np.zeros((1, 41, 3)), (0.0,), BEV)[0, 0]
+    rows, cols = np.nonzero(now == BevClass.VEHICLE)
+    end = BEV.grid.pixel_centres()[rows, cols] + flow[:, rows, cols].T * BEV.pixel_size_m
+    f = turning.t0_index + 20
+    heading = turning.agents.heading_rad[f, 0]
+    rel = end - turning.agents.xy_m[f, 0]
+    lon = rel[:, 0] * np.cos(heading) + rel[:, 1] * np.sin(heading)
+    lat = -rel[:, 0] * np.sin(heading) + rel[:, 1] * np.cos(heading)
+    assert np.all(np.abs(lon) <= 4.7 / 2 + 1e-6) and np.all(np.abs(lat) <= 1.9 / 2 + 1e-6)
+    with pytest.raises(ValueError, match="motion"):
+        future_flow(scene, (2.0,), BEV, motion="sideways")

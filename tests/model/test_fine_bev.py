@@ -13,6 +13,7 @@ from wote.model.fine_bev import (
     FineHead,
     FinePerception,
     flow_pixels,
+    splat,
     warp,
     with_blurred,
     zero_flow,
@@ -80,6 +81,31 @@ def test_fine_head_ego_channel_only_under_futures():
     assert plain(x, fine, corners, True)[1] is None
 
 
+def test_splat_moves_pixels_forward_and_leaves_holes():
+    source = torch.zeros(1, 1, 6, 8)
+    source[0, 0, 1, 2] = 1.0  # one "car" pixel
+    flow = torch.zeros(1, 2, 6, 8)
+    flow[0, 1, 1, 2] = 3.0 * 2 / 6  # its rows: 3 on (normalised: 2 / H a pixel)
+    flow[0, 0, 1, 2] = 2.0 * 2 / 8  # columns: 2 on
+    moved = splat(source, flow)
+    expected = torch.zeros_like(source)
+    expected[0, 0, 4, 4] = 1.0  # where it went; where it was is empty
+    torch.testing.assert_close(moved, expected)
+    half = torch.zeros_like(flow)
+    half[0, 1, 1, 2] = 0.5 * 2 / 6  # half a row: shared by two pixels
+    torch.testing.assert_close(splat(source, half)[0, 0, 1:3, 2], torch.tensor([0.5, 0.5]))
+    still = torch.rand(2, 3, 6, 8)  # no flow: the identity; where several land: their sum
+    torch.testing.assert_close(splat(still, torch.zeros(2, 2, 6, 8)), still)
+    both = torch.zeros(1, 1, 6, 8)
+    both[0, 0, 0, 0], both[0, 0, 0, 1] = 2.0, 4.0
+    onto = torch.zeros(1, 2, 6, 8)
+    onto[0, 0, 0, 0] = 2.0 / 8  # the first lands on the second
+    assert splat(both, onto)[0, 0, 0, 1].item() == 6.0
+    flow.requires_grad_(True)
+    (splat(source, flow) * torch.rand(1, 1, 6, 8)).sum().backward()
+    assert flow.grad.abs().sum() > 0  # the motion learns from where things land
+
+
 def test_flow_pixels_match_the_warp():
     fine = torch.rand(1, 1, 8, 16)
     flow = torch.zeros(1, 2, 8, 16)
@@ -119,12 +145,17 @@ def fine_config(kit, upsample: str = "learned", **fine):
 
 
 @pytest.mark.parametrize(
-    ("kind", "upsample"),
-    [("transfuser", "learned"), ("bev_raster", "learned"), ("transfuser", "bilinear")],
+    ("kind", "upsample", "motion"),
+    [
+        ("transfuser", "learned", "backward"),
+        ("bev_raster", "learned", "backward"),
+        ("transfuser", "bilinear", "backward"),
+        ("transfuser", "learned", "forward"),
+    ],
 )
-def test_wote_with_fine_path_trains_and_evaluates(kit, anchors, kind, upsample):
+def test_wote_with_fine_path_trains_and_evaluates(kit, anchors, kind, upsample, motion):
     torch.manual_seed(0)
-    cfg = fine_config(kit, upsample)
+    cfg = fine_config(kit, upsample, motion=motion)
     cfg = replace(cfg, encoder=replace(cfg.encoder, kind=kind))
     model = WoTE(cfg, anchors).train()
     features, targets = kit.features(), kit.targets(anchors)

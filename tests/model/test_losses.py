@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import pytest
 import torch
@@ -223,10 +224,10 @@ def test_wote_loss_future_flow_term():
     }
     assert "future_flow" not in wote_loss(out, targets)  # weight 0: left out
     terms = wote_loss(out, targets, WoTELossConfig(future_flow_weight=0.5))
+    expected_flow = flow.flatten(0, 2)
+    expected_target = targets["future_flow"][:, None].expand(-1, 2, -1, -1, -1, -1).flatten(0, 2)
     expected = flow_loss(
-        flow.flatten(0, 2),
-        targets["future_flow"][:, None].expand(-1, 2, -1, -1, -1, -1).flatten(0, 2),
-        targets["future_bev_semantic"].flatten(0, 2),
+        expected_flow, expected_target, targets["future_bev_semantic"].flatten(0, 2)
     )
     torch.testing.assert_close(terms["future_flow"], expected)
     last = {**targets, "future_flow": targets["future_flow"][:, -1:]}
@@ -238,6 +239,11 @@ def test_wote_loss_future_flow_term():
         last["future_bev_semantic"].flatten(0, 2),
     )
     torch.testing.assert_close(got, expected)
+    forward = replace(out, future_flow_motion="forward")  # the flow on the current pixels
+    current = {**targets, "bev_semantic": torch.randint(0, 8, (b, h, w))}
+    got = wote_loss(forward, current, WoTELossConfig(future_flow_weight=0.5))["future_flow"]
+    classes = current["bev_semantic"][:, None, None].expand(-1, 2, k, -1, -1).flatten(0, 2)
+    torch.testing.assert_close(got, flow_loss(expected_flow, expected_target, classes))
     small = {**targets, "future_flow": targets["future_flow"][..., :3, :]}
     with pytest.raises(ValueError, match="does not match"):
         wote_loss(out, small, WoTELossConfig(future_flow_weight=0.5))

@@ -126,18 +126,20 @@ def test_other_agents_train_and_drive(tiny, tmp_path, agent):
     assert plan.poses.shape == (1, 8, 3) and np.all(np.isfinite(plan.poses))
 
 
-def flow_config(cfg: TrainConfig, weight: float = 0.1) -> TrainConfig:
+def flow_config(cfg: TrainConfig, weight: float = 0.1, motion: str = "backward") -> TrainConfig:
     """``cfg`` with the fine path (simulated ego pose) and its flow supervised."""
     m = cfg.model
-    decoder = replace(m.bev_decoder, upsample="learned", fine=FineBEVConfig(channels=2))
+    fine = FineBEVConfig(channels=2, motion=motion)
+    decoder = replace(m.bev_decoder, upsample="learned", fine=fine)
     model = replace(
         m, bev_decoder=decoder, world_model=replace(m.world_model, ego_pose="simulated")
     )
     return replace(cfg, model=model, loss=replace(cfg.loss, future_flow_weight=weight))
 
 
-def test_supervised_flow_trains_on_cached_targets(tiny, tmp_path):
-    cfg = flow_config(replace(tiny, data=replace(tiny.data, val_dataset="")))
+@pytest.mark.parametrize("motion", ["backward", "forward"])
+def test_supervised_flow_trains_on_cached_targets(tiny, tmp_path, motion):
+    cfg = flow_config(replace(tiny, data=replace(tiny.data, val_dataset="")), motion=motion)
     data = TrainingData(cfg, resolve_anchors(cfg, make_anchors()), tmp_path / "cache")
     data.prepare_data()
     data.setup()

@@ -45,7 +45,7 @@ from wote.features.analytic import (
     analytic_future_maps,
     simulated_ego_corners,
 )
-from wote.features.bev import BevClass, future_bev_maps
+from wote.features.bev import BevClass, BevConfig, bev_semantic_map, future_bev_maps
 from wote.labels.future_flow import future_flow
 from wote.scoring.score import simulate_plans
 from wote.training.config import future_times
@@ -106,7 +106,8 @@ def analytic_futures(scene: Scene, trajectories: np.ndarray, agent: LearnedAgent
 
 class FlowCounter:
     """End-point error (metres) of the fine path's flow against the logged motion
-    (:func:`wote.labels.future_flow.future_flow`) on the vehicles' target pixels, per time,
+    (:func:`wote.labels.future_flow.future_flow`) on the vehicles' pixels (of the futures for a
+    backward flow, of the current map for a forward one, :func:`flow_pixels_of`), per time,
     beside the error of a zero flow (nothing moves); ``moving``: pixels whose target moves more
     than ``moving_m``."""
 
@@ -144,6 +145,14 @@ class FlowCounter:
         }
 
 
+def flow_pixels_of(scene: Scene, future: np.ndarray, motion: str, bev: BevConfig) -> np.ndarray:
+    """The maps ``(S, K, H, W)`` whose pixels a flow lives on: the futures ``future`` for a
+    backward flow, the current BEV (broadcast) for a forward one."""
+    if motion == "backward":
+        return future
+    return np.broadcast_to(bev_semantic_map(scene, None, None, bev), future.shape)
+
+
 @torch.no_grad()
 def proposals_and_predictions(
     agent: LearnedAgent, scene: Scene, anchor_index: np.ndarray | None
@@ -172,6 +181,7 @@ def world_model_iou(
     its decoded futures; ``wote_analytic``: its input rasters) over ``scenes``; with a fine-path
     flow also ``"flow"``: :class:`FlowCounter` over all the proposals."""
     times, bev = future_times(agent.config), agent.config.data.targets.bev
+    motion = agent.config.model.bev_decoder.fine.motion
     counters = {k: IoUCounter(times) for k in ("selected", "random_anchors", "a_sel", "a_rand")}
     flows = FlowCounter(times, bev.pixel_size_m)
     n = agent.module.model.anchors.shape[0]
@@ -181,7 +191,11 @@ def world_model_iou(
         analytic = analytic_futures(scene, evaluated, agent)
         target = simulated_futures(scene, evaluated, agent)
         if flow is not None:
-            flows.add(flow, future_flow(scene, times, bev), target)
+            flows.add(
+                flow,
+                future_flow(scene, times, bev, motion),
+                flow_pixels_of(scene, target, motion, bev),
+            )
         if predicted is None:  # the analytic agent: its prediction is its input raster
             predicted = analytic
         counters["selected"].add(predicted[:1], target[:1])

@@ -1,21 +1,26 @@
-"""World-model targets (ground truth): where each future BEV pixel's content was at t0.
+"""World-model targets (ground truth): how each BEV pixel's content moves from t0 to the futures.
 
-The fine path of the BEV decoder (:mod:`wote.model.fine_bev`) draws a future by sampling the
-current scene along a backward flow. Learned only through that sampling, the flow stays near zero
+The fine path of the BEV decoder (:mod:`wote.model.fine_bev`) draws a future by moving the
+current scene along a flow. Learned only through that sampling, the flow stays near zero
 (issue 13): the gradient reaches a few pixels, a vehicle moves up to 40 in 2 s. This target
-supervises the flow directly from the log:
+supervises the flow directly from the log, in pixels (rows, columns of the target grid).
+
+``motion = "backward"`` (the flow lives on the future's pixels):
 
 * a pixel covered at time t by a logged object that is also in the log at t0 gets the
-  displacement (rows, columns of the target grid) to the same point of that object at t0: the
-  object's rigid motion, inverted;
+  displacement to the same point of that object at t0: the object's rigid motion, inverted;
 * a pixel no object covers at t or at t0 gets 0 (the scene there stays where it is);
 * NaN (unknown) where nothing in the current scene is the source: a pixel covered by an object
   that is not in the log at t0 (it entered the scene), and a pixel an object covered at t0 but
   none covers at t (the object moved away; sampling the current scene in place would draw it
   again, and what lay under it is not in the current scene).
 
+``motion = "forward"`` (the flow lives on the current pixels): a pixel covered at t0 by an object
+gets the displacement to the same point of that object at t (NaN when it has left the log by
+then); every other pixel 0.
+
 Objects overlap as :func:`wote.features.bev.paint_objects` paints them (the last layer wins), so
-the flow belongs to the class the target map shows. The other agents follow the log (the
+the flow belongs to the class the map shows. The other agents follow the log (the
 ``log_replay`` futures): the flow is the same for every anchor. The ego is not in the map (the
 decoder is given its box).
 
@@ -33,10 +38,20 @@ from wote.core.types import Scene, ValidationError
 from wote.features.bev import BevConfig, object_layers
 from wote.sensors.common import ObjectBoxes, ego_pose, object_boxes
 
+MOTIONS = ("backward", "forward")
 
-def future_flow(scene: Scene, times_s: Sequence[float], bev: BevConfig = BevConfig()) -> np.ndarray:
-    """``(K, 2, H, W)`` float32 backward flow in pixels (d_row, d_col), t0 ego frame: at each
-    future time, where each pixel's content was at t0 (see the module docstring; NaN: unknown)."""
+
+def future_flow(
+    scene: Scene,
+    times_s: Sequence[float],
+    bev: BevConfig = BevConfig(),
+    motion: str = "backward",
+) -> np.ndarray:
+    """``(K, 2, H, W)`` float32 flow in pixels (d_row, d_col), t0 ego frame: ``backward``, at
+    each future time where each pixel's content was at t0; ``forward``, where each current
+    pixel's content is at that time (see the module docstring; NaN: unknown)."""
+    if motion not in MOTIONS:
+        raise ValueError(f"future_flow: motion {motion!r} not in {MOTIONS}")
     step = np.asarray(times_s, np.float64) / scene.dt_s
     frames = scene.t0_index + np.round(step).astype(np.int64)
     if np.any(np.abs(step - np.round(step)) > 1e-6) or np.any(frames >= scene.num_frames):
@@ -45,43 +60,53 @@ def future_flow(scene: Scene, times_s: Sequence[float], bev: BevConfig = BevConf
             f"(dt {scene.dt_s} s, {scene.num_frames - scene.t0_index} frames from t0)"
         )
     origin = ego_pose(scene, scene.t0_index)
-    grid = bev.grid
     now = object_boxes(scene, scene.t0_index, origin)
-    slot = np.full(len(scene.agents.category), -1, np.int64)  # agent -> its row in ``now``
-    slot[now.index] = np.arange(len(now))
-    centres = grid.pixel_centres()  # (H, W, 2)
-    covered_now = covered(now, bev)
-    flow = np.zeros((len(frames), 2, *grid.shape), np.float32)
+    flow = np.zeros((len(frames), 2, *bev.grid.shape), np.float32)
     for k, f in enumerate(frames):  # a handful of times
         later = object_boxes(scene, int(f), origin)
-        flow[k][:, covered_now & ~covered(later, bev)] = np.nan  # left behind: no source
-        corners = later.corners()
-        for _, cats in object_layers(bev):
-            sel = np.flatnonzero(np.isin(later.category, cats))
-            if not len(sel):
-                continue
-            owner, rows, cols = box_pixels(corners[sel], grid)
-            box = sel[owner]
-            src = slot[later.index[box]]  # (P,) row in ``now``, -1: not in the log at t0
-            seen = src >= 0
-            d = np.full((len(box), 2), np.nan)  # (P, 2) rows, cols
-            d[seen] = source_shift(
-                centres[rows[seen], cols[seen]], later, box[seen], now, src[seen]
-            )
-            flow[k, :, rows, cols] = d / grid.pixel_size_m
+        if motion == "forward":
+            flow[k] = rigid_flow(now, later, bev)
+        else:
+            flow[k] = rigid_flow(later, now, bev)
+            flow[k][:, covered(now, bev) & ~covered(later, bev)] = np.nan  # left: no source
     return flow
 
 
-def source_shift(
-    xy: np.ndarray, later: ObjectBoxes, i: np.ndarray, now: ObjectBoxes, j: np.ndarray
+def rigid_flow(start: ObjectBoxes, end: ObjectBoxes, bev: BevConfig) -> np.ndarray:
+    """``(2, H, W)`` pixels from each pixel of the objects ``start`` to the same point of the
+    same object in ``end`` (NaN: not in ``end``); 0 off the objects. Overlaps as painted."""
+    grid = bev.grid
+    centres = grid.pixel_centres()  # (H, W, 2)
+    n = max(int(start.index.max(initial=-1)), int(end.index.max(initial=-1))) + 1
+    slot = np.full(n, -1, np.int64)  # agent -> its row in ``end``
+    slot[end.index] = np.arange(len(end))
+    flow = np.zeros((2, *grid.shape), np.float32)
+    corners = start.corners()
+    for _, cats in object_layers(bev):
+        sel = np.flatnonzero(np.isin(start.category, cats))
+        if not len(sel):
+            continue
+        owner, rows, cols = box_pixels(corners[sel], grid)
+        box = sel[owner]
+        dst = slot[start.index[box]]  # (P,) row in ``end``, -1: not there
+        seen = dst >= 0
+        d = np.full((len(box), 2), np.nan)  # (P, 2) metres along rows, cols
+        xy = centres[rows[seen], cols[seen]]
+        d[seen] = rigid_shift(xy, start, box[seen], end, dst[seen])
+        flow[:, rows, cols] = d.T / grid.pixel_size_m
+    return flow
+
+
+def rigid_shift(
+    xy: np.ndarray, start: ObjectBoxes, i: np.ndarray, end: ObjectBoxes, j: np.ndarray
 ) -> np.ndarray:
-    """``(P, 2)`` metres from points ``xy (P, 2)`` on boxes ``later[i]`` to the same points of the
-    same objects' boxes ``now[j]`` (the rigid motion undone)."""
-    p = xy - later.center_m[i]
-    turn = now.heading_rad[j] - later.heading_rad[i]
+    """``(P, 2)`` metres from points ``xy (P, 2)`` on boxes ``start[i]`` to the same points of
+    the same objects' boxes ``end[j]`` (their rigid motion from one to the other)."""
+    p = xy - start.center_m[i]
+    turn = end.heading_rad[j] - start.heading_rad[i]
     c, s = np.cos(turn), np.sin(turn)
-    p0 = np.stack([c * p[:, 0] - s * p[:, 1], s * p[:, 0] + c * p[:, 1]], -1) + now.center_m[j]
-    return p0 - xy
+    p1 = np.stack([c * p[:, 0] - s * p[:, 1], s * p[:, 0] + c * p[:, 1]], -1) + end.center_m[j]
+    return p1 - xy
 
 
 def covered(boxes: ObjectBoxes, bev: BevConfig) -> np.ndarray:

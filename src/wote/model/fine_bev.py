@@ -16,6 +16,11 @@ resolution, and leaves the tokens, the world model and the reward model as they 
   head leaves the current scene in place (the "nothing moves" reading of the same decoder).
   Learned through the sampling alone the flow stays near zero; ``loss.future_flow_weight``
   supervises it with the logged objects' motion (:mod:`wote.labels.future_flow`).
+- ``motion = "forward"``: the flow lives on the current pixels instead, is read from the
+  imagined tokens *and* the fine map (which shows where each vehicle is now and, with two sweeps
+  or frames, how it moves), and :func:`splat` moves every current pixel to where it goes. A
+  backward flow has to be predicted where a car *will* be, which the tokens do not localise;
+  supervised, it stays at the median motion, zero.
   The fine map is sampled with blurred copies beside it (``pools``: average pooling windows, 4
   and 16 pixels by default), so the flow gets a gradient from content up to half the largest
   window away, not only from the next pixel; ``flow_cell_px`` > 1 averages the flow over blocks
@@ -44,6 +49,10 @@ class FineBEVConfig:
     ego_box: bool = True  # futures: the given ego box as an input channel (needs ego corners)
     pools: tuple[int, ...] = (4, 16)  # windows (pixels) of the blurred copies the flow samples
     flow_cell_px: int = 1  # the flow is constant over blocks of this many pixels (1: per pixel)
+    # "backward": the flow lives on the future's pixels and samples the current scene there;
+    # "forward": it lives on the current pixels, is read from the tokens and the fine map, and
+    # moves (splats) each current pixel to where it goes
+    motion: str = "backward"
 
     def __post_init__(self) -> None:
         if self.flow_cell_px < 1 or any(p < 2 for p in self.pools):
@@ -51,6 +60,8 @@ class FineBEVConfig:
                 f"bev_decoder.fine: flow_cell_px={self.flow_cell_px} must be >= 1 and "
                 f"pools={self.pools} >= 2"
             )
+        if self.motion not in ("backward", "forward"):
+            raise ValueError(f"bev_decoder.fine.motion: {self.motion!r} not backward | forward")
 
     @property
     def enabled(self) -> bool:
@@ -121,6 +132,28 @@ def warp(fine: Tensor, flow: Tensor) -> Tensor:
     return F.grid_sample(fine, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
 
 
+def splat(source: Tensor, flow: Tensor) -> Tensor:
+    """Move each pixel of source (M, C, H, W) to its position plus flow (M, 2, H, W), normalised
+    grid units as :func:`warp`: bilinear splatting (each pixel spreads over the four pixels around
+    its target) and the sum of what lands on a pixel, so that a car moved onto the road adds its
+    features to the road's, which stays. Pixels nothing lands on are zero: the place a car left
+    is empty, not the car again."""
+    m, c, h, w = source.shape
+    px = flow_pixels(flow)  # (M, 2, H, W) rows, cols
+    rows = torch.arange(h, device=flow.device, dtype=flow.dtype)[:, None] + px[:, 0]
+    cols = torch.arange(w, device=flow.device, dtype=flow.dtype)[None, :] + px[:, 1]
+    r0, c0 = rows.floor(), cols.floor()
+    out = source.new_zeros(m, c, h * w)
+    values = source.reshape(m, c, h * w)
+    for r, col in ((r0, c0), (r0 + 1, c0), (r0, c0 + 1), (r0 + 1, c0 + 1)):
+        inside = (r >= 0) & (r < h) & (col >= 0) & (col < w)
+        share = (1 - (rows - r).abs()) * (1 - (cols - col).abs()) * inside  # (M, H, W)
+        index = (r.clamp(0, h - 1) * w + col.clamp(0, w - 1)).long().reshape(m, 1, h * w)
+        share = share.reshape(m, 1, h * w)
+        out = out.scatter_add(2, index.expand(-1, c, -1), values * share)
+    return out.reshape(m, c, h, w)
+
+
 def ego_box_channel(corners: Tensor | None, like: Tensor, target_m: tuple[float, ...]) -> Tensor:
     """Ego boxes (M, 4, 2) -> their masks (M, 1, H, W) on the grid and in the dtype of ``like``
     (M, C, H, W); None: zeros."""
@@ -140,7 +173,8 @@ class FineHead(nn.Module):
         self.cfg, self.target_m = cfg, target_m
         self.flow: nn.Conv2d | None = None
         if cfg.flow:
-            self.flow = nn.Conv2d(hid, 2, 3, 1, 1)
+            reads = hid + (cfg.channels if cfg.motion == "forward" else 0)
+            self.flow = nn.Conv2d(reads, 2, 3, 1, 1)
             self.zero_flow()
 
     def zero_flow(self) -> None:
@@ -159,14 +193,22 @@ class FineHead(nn.Module):
         if rest:
             raise ValueError(f"fine path: {x.shape[0]} maps for {fine.shape[0]} scenes")
         source = source.repeat_interleave(repeats, dim=0) if repeats > 1 else source
-        flow = self.flow_field(x) if future and self.flow is not None else None
-        parts = [source if flow is None else warp(source, flow)]
+        flow = None
+        if future and self.flow is not None and self.cfg.motion == "forward":
+            now = fine.repeat_interleave(repeats, dim=0) if repeats > 1 else fine
+            flow = self.flow_field(torch.cat([x, now], dim=1))
+            source = splat(source, flow)
+        elif future and self.flow is not None:
+            flow = self.flow_field(x)
+            source = warp(source, flow)
+        parts = [source]
         if self.cfg.ego_box:
             parts.append(ego_box_channel(ego_corners if future else None, x, self.target_m))
         return torch.cat(parts, dim=1), flow
 
     def flow_field(self, x: Tensor) -> Tensor:
-        """Token features (M, hid, H, W) -> flow (M, 2, H, W), blockwise for flow_cell_px > 1."""
+        """The flow head's input (M, C, H, W) -> flow (M, 2, H, W), blockwise for
+        flow_cell_px > 1."""
         flow, cell = self.flow(x), self.cfg.flow_cell_px
         if cell == 1:
             return flow

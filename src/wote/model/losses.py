@@ -222,7 +222,7 @@ def wote_loss(
                 "loss.future_flow_weight > 0 needs bev_decoder.fine with a flow and supervised "
                 "futures (targets['sampled_index'])"
             )
-        flows = supervised_future_flow(output.future_flow, targets)
+        flows = supervised_future_flow(output.future_flow, targets, output.future_flow_motion)
         terms["future_flow"] = flow_loss(*flows, cfg.future_flow_map_weight)
         weights["future_flow"] = cfg.future_flow_weight
     terms["total"] = sum(weights[k] * v for k, v in terms.items())
@@ -230,13 +230,16 @@ def wote_loss(
 
 
 def supervised_future_flow(
-    flow: Tensor, targets: Mapping[str, Tensor]
+    flow: Tensor, targets: Mapping[str, Tensor], motion: str = "backward"
 ) -> tuple[Tensor, Tensor, Tensor]:
     """The flows a target supervises with their target and classes, flattened like
     :func:`supervised_future_maps`: flow (B, S, K, 2, H, W), targets 'future_flow' (B, K_t, 2,
-    H, W) (the same for every anchor: the other agents follow the log) and
-    'future_bev_semantic' (B, S, K_t, H, W) -> (B*S*K_t, 2, H, W) x 2, (B*S*K_t, H, W)."""
+    H, W) (the same for every anchor: the other agents follow the log) and the classes of the
+    pixels the flow lives on, 'future_bev_semantic' (B, S, K_t, H, W) for a backward flow or
+    'bev_semantic' (B, H, W) for a forward one -> (B*S*K_t, 2, H, W) x 2, (B*S*K_t, H, W)."""
     target, classes = targets["future_flow"].float(), targets["future_bev_semantic"]
+    if motion == "forward":  # the flow lives on the current map's pixels
+        classes = targets["bev_semantic"][:, None, None].expand(-1, *classes.shape[1:3], -1, -1)
     k, k_t = flow.shape[2], target.shape[1]
     if k_t not in (1, k) or target.shape[-3:] != flow.shape[-3:]:
         raise ValueError(

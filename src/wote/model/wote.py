@@ -91,6 +91,7 @@ class WoTEOutput:
     bev_logits: Tensor | None = None  # (B, L, H, W) current BEV semantics
     future_bev_logits: Tensor | None = None  # (B, S, K, L, H, W) for targets['sampled_index']
     future_flow: Tensor | None = None  # (B, S, K, 2, H, W) the fine path's flow, pixels
+    future_flow_motion: str = "backward"  # on the futures' pixels, or "forward": the current's
     sampled_position: Tensor | None = None  # (B, S) positions of sampled_index among the M
 
 
@@ -332,6 +333,7 @@ class WoTE(nn.Module):
             bev_logits=bev_logits,
             future_bev_logits=future_logits,
             future_flow=future_flow,
+            future_flow_motion=self.cfg.bev_decoder.fine.motion,
             sampled_position=position,
         )
 

@@ -22,7 +22,8 @@ shorter than 4 s; also listed in the manifest), and per scene ``"{i}/{name}"``:
   and logged objects at each future time, t0 frame, no ego), ``ego_corners (N, K, 4, 2)`` float64
   (each anchor's simulated ego box at those times) and ``rollout_poses (N, 41, 3)`` float32 (the
   simulated rear-axle poses, scene frame; only with ``store_rollouts``); with
-  ``future_flow`` also ``future_flow (K, 2, H, W)`` float16 (:mod:`wote.labels.future_flow`).
+  ``future_flow`` (its motion) also ``future_flow (K, 2, H, W)`` float16
+  (:mod:`wote.labels.future_flow`).
 
 :func:`wote.labels.future_bev.stamp_future_bev` (base + corners of the sampled anchors) gives
 exactly :func:`wote.features.bev.future_bev_maps` of their rollouts, without storing N maps a
@@ -84,7 +85,7 @@ class CacheSpec:
     anchors_hash: str = ""  # "" = no anchors: no sim rewards, no futures
     labels: str = ""  # "computed" or "precomputed:<anchor scores folder>"
     sim: FutureAgentsConfig = field(default_factory=FutureAgentsConfig)  # the other agents
-    future_flow: bool = False  # cache the futures' flow targets (wote.labels.future_flow)
+    future_flow: str = ""  # "" | backward | forward: the futures' flow targets (labels.future_flow)
 
     def input_spec(self) -> InputSpec:
         """How the model's inputs are built (the part of the spec inference needs too)."""
@@ -162,7 +163,7 @@ def _scene_arrays(scene: Scene, task: _PartTask) -> dict[str, np.ndarray]:
             scene, states, spec.future_times_s, spec.targets.bev, spec.scoring.sim.dt_s
         )
     if spec.future_times_s and spec.future_flow:
-        flow = future_flow(scene, spec.future_times_s, spec.targets.bev)
+        flow = future_flow(scene, spec.future_times_s, spec.targets.bev, spec.future_flow)
         out["future_flow"] = flow.astype(np.float16)
     if spec.store_rollouts:
         out["rollout_poses"] = states[..., :3].astype(np.float32)

@@ -106,7 +106,8 @@ def future_times(config: TrainConfig) -> tuple[float, ...]:
 
 
 def supervises_flow(config: TrainConfig) -> bool:
-    """Whether the fine path's flow is supervised (the cache then holds ``future_flow``)."""
+    """Whether the fine path's flow is supervised (the cache then holds ``future_flow`` of the
+    flow's ``motion``)."""
     return config.agent == "wote" and config.loss.future_flow_weight > 0
 
 

@@ -100,11 +100,11 @@ def make_spec(
     inputs: tuple[str, ...],
     future_times_s: tuple[float, ...],
     anchors=None,
-    future_flow: bool = False,
+    future_flow: str = "",
 ) -> CacheSpec:
     """The cache spec of a run: ``inputs`` the model reads (subset of ``INPUTS``), the future
     BEV times, the :class:`~wote.labels.anchors.Anchors` (None: no anchor targets at all) and
-    whether the futures' flow targets are cached (:mod:`wote.labels.future_flow`)."""
+    the motion of the futures' flow targets to cache ("": none; :mod:`wote.labels.future_flow`)."""
     unknown = set(inputs) - set(INPUTS)
     if unknown:
         raise ValueError(f"inputs: unknown {sorted(unknown)}; known {INPUTS}")
@@ -128,7 +128,7 @@ def make_spec(
         anchors.hash if anchors is not None else "",
         labels,
         data.sim,
-        future_flow and anchors is not None and bool(future_times_s),
+        future_flow if anchors is not None and future_times_s else "",
     )
 
 

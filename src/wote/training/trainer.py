@@ -62,7 +62,7 @@ class TrainingData(L.LightningDataModule):
             model_inputs(config),
             future_times(config),
             anchors,
-            supervises_flow(config),
+            config.model.bev_decoder.fine.motion if supervises_flow(config) else "",
         )
         self.sources = {"train": config.data.dataset, "val": config.data.val_dataset}
         self.sets: dict[str, TrainingDataset] = {}

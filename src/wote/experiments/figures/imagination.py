@@ -5,8 +5,9 @@ proposal, at each world-model time, three BEV maps side by side: what the learne
 imagines (argmax of its decoded future BEV), what the analytic world model is fed (the map, a
 constant-velocity forecast of the observed objects, the simulated ego box), and the BEV of the
 proposal's simulated rollout (the target: ego by LQR + bicycle, objects from the log). With a
-fine-path flow, arrows on the imagined and on the simulated vehicles point to where each pixel's
-content was at t0: the decoder's flow, and the logged motion (:mod:`wote.labels.future_flow`).
+fine-path flow, arrows show it on the imagined panel and the logged motion on the simulated one
+(:mod:`wote.labels.future_flow`): from each future vehicle pixel to where it was at t0 (a
+backward flow), or from each current vehicle pixel to where it goes (a forward one).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from wote.evaluation.learned import LearnedAgent
 from wote.experiments.figures.viz import plot_bev, plot_scene
 from wote.experiments.imagination import (
     analytic_futures,
+    flow_pixels_of,
     proposals_and_predictions,
     simulated_futures,
 )
@@ -44,9 +46,14 @@ def plot_imagination(
     simulated = simulated_futures(scene, evaluated[:1], wote)[0]  # (K, H, W)
     analytic = analytic_futures(scene, evaluated[:1], wote)[0]
     times, bev = future_times(wote.config), wote.config.data.targets.bev
-    arrows = {}  # column -> (K, 2, H, W) flow drawn on its vehicles: where each pixel was at t0
+    arrows = {}  # column -> (K, 2, H, W) flow, (K, H, W) labels of the pixels it lives on
     if flow is not None:
-        arrows = {0: flow[0], 2: future_flow(scene, times, bev)}
+        motion = wote.config.model.bev_decoder.fine.motion
+        target = future_flow(scene, times, bev, motion)
+        arrows = {
+            0: (flow[0], flow_pixels_of(scene, predicted[:1], motion, bev)[0]),
+            2: (target, flow_pixels_of(scene, simulated[None], motion, bev)[0]),
+        }
     fig = Figure(figsize=(11.0, 3.0 + 2.4 * len(times)))
     FigureCanvasAgg(fig)
     grid = fig.add_gridspec(1 + len(times), 3, height_ratios=[1.6] + [1.0] * len(times))
@@ -63,7 +70,7 @@ def plot_imagination(
             a = fig.add_subplot(grid[1 + k, j])
             plot_bev(img, ax=a, config=bev, legend=(k == 0 and j == 0))
             if j in arrows:
-                plot_flow(arrows[j][k], img == BevClass.VEHICLE, bev, a)
+                plot_flow(arrows[j][0][k], arrows[j][1][k] == BevClass.VEHICLE, bev, a)
             agree = "" if maps is None else f", {float((img == simulated[k]).mean()):.0%} agree"
             a.set_title(f"t = {t:g} s, {what}{agree}", fontsize=8)
     buf = io.BytesIO()
@@ -92,8 +99,8 @@ def iou_table_lines(table: dict) -> list[str]:
 def plot_flow(
     flow: np.ndarray, mask: np.ndarray, bev: BevConfig, ax: Axes, spacing_m: float = 1.5
 ) -> None:
-    """Arrows from the pixels ``mask (H, W)`` (about every ``spacing_m``) to where a backward
-    flow ``(2, H, W)`` (pixels d_row, d_col; NaN skipped) says their content was at t0."""
+    """Arrows from the pixels ``mask (H, W)`` (about every ``spacing_m``) along a flow ``(2, H,
+    W)`` (pixels d_row, d_col; NaN skipped)."""
     step = max(round(spacing_m / bev.pixel_size_m), 1)
     keep = np.zeros_like(mask)
     keep[step // 2 :: step, step // 2 :: step] = True
