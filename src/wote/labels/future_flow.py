@@ -35,7 +35,7 @@ import numpy as np
 
 from wote.core.raster import box_pixels
 from wote.core.types import Scene, ValidationError
-from wote.features.bev import BevConfig, object_layers
+from wote.features.bev import BevConfig, object_layers, paint_objects
 from wote.sensors.common import ObjectBoxes, ego_pose, object_boxes
 
 MOTIONS = ("backward", "forward")
@@ -62,13 +62,14 @@ def future_flow(
     origin = ego_pose(scene, scene.t0_index)
     now = object_boxes(scene, scene.t0_index, origin)
     flow = np.zeros((len(frames), 2, *bev.grid.shape), np.float32)
+    covered_now = covered(now, bev) if motion == "backward" else None
     for k, f in enumerate(frames):  # a handful of times
         later = object_boxes(scene, int(f), origin)
-        if motion == "forward":
+        if covered_now is None:
             flow[k] = rigid_flow(now, later, bev)
         else:
             flow[k] = rigid_flow(later, now, bev)
-            flow[k][:, covered(now, bev) & ~covered(later, bev)] = np.nan  # left: no source
+            flow[k][:, covered_now & ~covered(later, bev)] = np.nan  # left: no source
     return flow
 
 
@@ -110,10 +111,7 @@ def rigid_shift(
 
 
 def covered(boxes: ObjectBoxes, bev: BevConfig) -> np.ndarray:
-    """``(H, W)`` bool: the pixels any of the painted objects ``boxes`` cover."""
-    mask = np.zeros(bev.grid.shape, bool)
-    painted = np.isin(boxes.category, [c for _, cats in object_layers(bev) for c in cats])
-    if painted.any():
-        _, rows, cols = box_pixels(boxes.corners()[painted], bev.grid)
-        mask[rows, cols] = True
-    return mask
+    """``(H, W)`` bool: the pixels :func:`~wote.features.bev.paint_objects` paints ``boxes`` on."""
+    canvas = np.zeros(bev.grid.shape, np.uint8)  # 0 = background, which no object is
+    paint_objects(canvas, boxes, bev)
+    return canvas != 0

@@ -39,6 +39,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from wote.labels.future_flow import MOTIONS
 from wote.model.layers import box_masks, crop_slices
 
 
@@ -60,8 +61,8 @@ class FineBEVConfig:
                 f"bev_decoder.fine: flow_cell_px={self.flow_cell_px} must be >= 1 and "
                 f"pools={self.pools} >= 2"
             )
-        if self.motion not in ("backward", "forward"):
-            raise ValueError(f"bev_decoder.fine.motion: {self.motion!r} not backward | forward")
+        if self.motion not in MOTIONS:
+            raise ValueError(f"bev_decoder.fine.motion: {self.motion!r} not in {MOTIONS}")
 
     @property
     def enabled(self) -> bool:
@@ -195,7 +196,7 @@ class FineHead(nn.Module):
         source = source.repeat_interleave(repeats, dim=0) if repeats > 1 else source
         flow = None
         if future and self.flow is not None and self.cfg.motion == "forward":
-            now = fine.repeat_interleave(repeats, dim=0) if repeats > 1 else fine
+            now = source[:, : fine.shape[1]]  # the fine map itself, before its blurred copies
             flow = self.flow_field(torch.cat([x, now], dim=1))
             source = splat(source, flow)
         elif future and self.flow is not None:

@@ -116,9 +116,8 @@ def flow_loss(flow: Tensor, target: Tensor, classes: Tensor, map_weight: float =
     pixels weigh as much as the still map."""
     known = torch.isfinite(target).all(dim=1) & (classes != int(BevClass.EGO))  # (N, H, W)
     agent = (classes == int(BevClass.VEHICLE)) | (classes == int(BevClass.PEDESTRIAN))
-    error = F.smooth_l1_loss(flow, torch.nan_to_num(target), reduction="none", beta=1.0).sum(
-        1
-    )  # (N, H, W)
+    error = F.smooth_l1_loss(flow, torch.nan_to_num(target), reduction="none", beta=1.0)
+    error = error.sum(1)  # (N, H, W)
     total = flow.new_zeros(())
     for group, weight in ((known & agent, 1.0), (known & ~agent, map_weight)):
         if weight and bool(group.any()):
