@@ -9,6 +9,8 @@ analytic world model's raster of the same proposals as the bar (issue 13, item 1
 checkpoint with the current scene left in place under every future, so the difference to the
 plain run is what the imagined motion adds. ``--flow-stats`` also prints how far the flow head
 moves the scene (mean and 95th percentile over pixels, metres) over the futures it decoded.
+With ``fine.flow_prior`` the head's flow is the learned correction on top of the constant-velocity
+prior, and ``--zero-flow`` leaves the prior alone (constant velocity through the same decoder).
 With a flow, the end-point error of the flow on the vehicles' pixels against the logged motion
 (``wote.labels.future_flow``) is printed beside that of a zero flow (``flow`` in the JSON).
 """

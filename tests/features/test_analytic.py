@@ -11,12 +11,13 @@ from _scene import make_scene
 from wote.core.observation import observe
 from wote.features.analytic import (
     AnalyticConfig,
+    analytic_flow,
     analytic_future_base,
     analytic_future_maps,
     forecast_boxes,
     simulated_ego_corners,
 )
-from wote.features.bev import BevClass, BevConfig
+from wote.features.bev import BevClass, BevConfig, paint_objects
 
 BEV = BevConfig(pixel_size_m=0.5, height_px=128, width_px=128)  # x in [0, 64) m
 
@@ -67,3 +68,24 @@ def test_maps_stamp_the_simulated_ego_over_the_forecast():
     maps = analytic_future_maps(base, corners, BEV)
     assert maps.shape == (2, 2, 128, 128)
     assert (maps[0, 0] == BevClass.EGO).sum() > 20
+
+
+def test_flow_moves_each_object_pixel_by_its_constant_velocity():
+    scene = make_scene()  # lead car at x = 30 m, 6 m/s; a cone at x = 60 m
+    obs = observe(scene)
+    flow = analytic_flow(obs, (2.0, 4.0), BEV)
+    assert flow.shape == (2, 2, 128, 128) and flow.dtype == np.float32
+    car = np.zeros((128, 128), np.uint8)
+    paint_objects(car, forecast_boxes(obs, (0.0,))[0], BEV)  # the objects' pixels at t0
+    lead = car == BevClass.VEHICLE
+    assert lead.sum() > 20
+    np.testing.assert_allclose(flow[0, 0][lead], 12.0 / 0.5)  # 12 m ahead in 2 s: 24 rows
+    np.testing.assert_allclose(flow[1, 0][lead], 24.0 / 0.5)
+    assert np.all(flow[:, 1][:, lead] == 0)  # straight on: no sideways motion
+    assert np.all(flow[:, :, ~lead] == 0)  # the cone and the road stay where they are
+    moved = replace(scene.agents, xy_m=scene.agents.xy_m.copy())
+    moved.xy_m.setflags(write=True)
+    moved.xy_m[scene.t0_index + 1 :] += 50.0  # the future is not read
+    np.testing.assert_array_equal(
+        analytic_flow(observe(replace(scene, agents=moved)), (2.0, 4.0), BEV), flow
+    )

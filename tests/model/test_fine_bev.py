@@ -13,6 +13,7 @@ from wote.model.fine_bev import (
     FineHead,
     FinePerception,
     flow_pixels,
+    normalised_flow,
     splat,
     warp,
     with_blurred,
@@ -113,6 +114,32 @@ def test_flow_pixels_match_the_warp():
     px = flow_pixels(flow)
     torch.testing.assert_close(px[0, :, 0, 0], torch.tensor([1.0, -1.0]))  # (d_row, d_col)
     torch.testing.assert_close(warp(fine, flow)[..., :-1, 1:], fine[..., 1:, :-1])
+
+
+def test_normalised_flow_inverts_flow_pixels():
+    px = torch.randn(3, 2, 8, 16)
+    torch.testing.assert_close(flow_pixels(normalised_flow(px)), px)
+
+
+def test_flow_prior_moves_the_scene_before_anything_is_learned():
+    cfg = FineBEVConfig(channels=1, pools=(2,), motion="forward", flow_prior="constant_velocity")
+    head = FineHead(cfg, hid=3, target_m=TARGET)  # flow head zero-initialised
+    x, fine = torch.rand(2, 3, 8, 16), torch.zeros(1, 1, 8, 16)
+    fine[0, 0, 2, 4] = 1.0  # a "car" pixel of the one scene, two futures of it
+    prior = torch.zeros(2, 2, 8, 16)
+    prior[0, :, 2, 4] = torch.tensor([3.0, 2.0])  # the first future: 3 rows, 2 columns on
+    extra, flow = head(x, fine, None, future=True, prior=prior)
+    torch.testing.assert_close(flow_pixels(flow), prior)  # the flow is the prior plus zero
+    assert extra[0, 0, 5, 6] == 1.0 and extra[0, 0, 2, 4] == 0.0  # moved, not copied
+    assert extra[1, 0, 2, 4] == 1.0  # the second future's prior is zero: it stays
+    with pytest.raises(ValueError, match="analytic_flow"):
+        head(x, fine, None, future=True)  # the prior is an input, not optional
+    current, none = head(x, fine, None, future=False)  # the current map: no flow, no prior
+    assert none is None and current[0, 0, 2, 4] == 1.0
+    with pytest.raises(ValueError, match="motion=forward"):
+        FineBEVConfig(channels=1, flow_prior="constant_velocity")  # backward flow: no prior
+    with pytest.raises(ValueError, match="flow_prior"):
+        FineBEVConfig(channels=1, motion="forward", flow_prior="learned")
 
 
 def test_fine_perception_reads_only_the_target_extent():

@@ -126,10 +126,12 @@ def test_other_agents_train_and_drive(tiny, tmp_path, agent):
     assert plan.poses.shape == (1, 8, 3) and np.all(np.isfinite(plan.poses))
 
 
-def flow_config(cfg: TrainConfig, weight: float = 0.1, motion: str = "backward") -> TrainConfig:
+def flow_config(
+    cfg: TrainConfig, weight: float = 0.1, motion: str = "backward", prior: str = "none"
+) -> TrainConfig:
     """``cfg`` with the fine path (simulated ego pose) and its flow supervised."""
     m = cfg.model
-    fine = FineBEVConfig(channels=2, motion=motion)
+    fine = FineBEVConfig(channels=2, motion=motion, flow_prior=prior)
     decoder = replace(m.bev_decoder, upsample="learned", fine=fine)
     model = replace(
         m, bev_decoder=decoder, world_model=replace(m.world_model, ego_pose="simulated")
@@ -137,15 +139,22 @@ def flow_config(cfg: TrainConfig, weight: float = 0.1, motion: str = "backward")
     return replace(cfg, model=model, loss=replace(cfg.loss, future_flow_weight=weight))
 
 
-@pytest.mark.parametrize("motion", ["backward", "forward"])
-def test_supervised_flow_trains_on_cached_targets(tiny, tmp_path, motion):
-    cfg = flow_config(replace(tiny, data=replace(tiny.data, val_dataset="")), motion=motion)
+@pytest.mark.parametrize(
+    ("motion", "prior"),
+    [("backward", "none"), ("forward", "none"), ("forward", "constant_velocity")],
+)
+def test_supervised_flow_trains_on_cached_targets(tiny, tmp_path, motion, prior):
+    tiny = replace(tiny, data=replace(tiny.data, val_dataset=""))
+    cfg = flow_config(tiny, motion=motion, prior=prior)
     data = TrainingData(cfg, resolve_anchors(cfg, make_anchors()), tmp_path / "cache")
     data.prepare_data()
     data.setup()
-    _, targets = data.sets["train"][0]
+    features, targets = data.sets["train"][0]
     assert targets["future_flow"].shape == (2, 2, 16, 32)  # (K, 2, H, W), the world model's K
     assert torch.isfinite(targets["future_flow"]).any()
+    assert ("analytic_flow" in features) == (prior != "none")
+    if prior != "none":  # the prior is the observation's forecast, on the same grid
+        assert features["analytic_flow"].shape == (2, 2, 16, 32)
     ckpt = train(cfg, tmp_path / "run", anchors=make_anchors())
     header = (tmp_path / "run" / "metrics.csv").read_text().splitlines()[0]
     assert "train/future_flow_epoch" in header
@@ -172,6 +181,10 @@ def test_config_checks_name_the_fields(tiny):
         check_config(bad)
     with pytest.raises(ConfigError, match="agent"):
         check_config(replace(tiny, agent="nope"))
+    prior = FineBEVConfig(motion="forward", flow_prior="constant_velocity")  # no fine path
+    decoder = replace(tiny.model.bev_decoder, fine=prior)
+    with pytest.raises(ConfigError, match="flow_prior"):
+        check_config(replace(tiny, model=replace(tiny.model, bev_decoder=decoder)))
 
 
 def test_cpu_preset_file_and_cpu_config_are_the_same_model():

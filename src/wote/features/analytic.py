@@ -8,6 +8,9 @@ classes of :class:`wote.features.bev.BevClass` with no ego; :func:`simulated_ego
 ego's box at those times when each proposal is simulated from the current ego state (LQR +
 bicycle, the evaluation's simulator: something a car can do at t0); :func:`analytic_future_maps`
 stamps the ego into the base. Objects last seen more than ``max_age_s`` before t0 are dropped.
+:func:`analytic_flow` is the same forecast as a forward flow on the current grid (where each
+object pixel goes): the constant-velocity prior of the learned fine path's motion
+(``bev_decoder.fine.flow_prior``, :mod:`wote.model.fine_bev`).
 
 Shape letters: N proposals, K future times, A objects, H/W grid.
 """
@@ -23,7 +26,14 @@ from wote.core.geometry import global_to_local, points_to_local, wrap_atan2
 from wote.core.observation import Observation
 from wote.core.raster import box_pixels
 from wote.core.types import Trajectory
-from wote.features.bev import BevClass, BevConfig, bev_static_map, ego_box_corners, paint_objects
+from wote.features.bev import (
+    BevClass,
+    BevConfig,
+    bev_static_map,
+    ego_box_corners,
+    paint_objects,
+    rigid_flow,
+)
 from wote.scoring.score import simulate_plans
 from wote.sensors.common import ObjectBoxes, ego_pose
 from wote.sim.rollout import SimConfig
@@ -79,6 +89,22 @@ def analytic_future_base(
     for k, boxes in enumerate(forecast_boxes(observation, times_s, config)):
         paint_objects(base[k], boxes, bev)
     return base
+
+
+def analytic_flow(
+    observation: Observation,
+    times_s: Sequence[float],
+    bev: BevConfig,
+    config: AnalyticConfig = AnalyticConfig(),
+) -> np.ndarray:
+    """``(K, 2, H, W)`` float32 pixels (d_row, d_col): on the pixels of each forecast object at
+    t0, its constant-velocity displacement to each time (the forward flow of
+    :func:`wote.labels.future_flow.future_flow`, from the past frames only); 0 elsewhere."""
+    now, *later = forecast_boxes(observation, (0.0, *times_s), config)
+    flow = np.zeros((len(later), 2, *bev.grid.shape), np.float32)
+    for k, boxes in enumerate(later):
+        flow[k] = rigid_flow(now, boxes, bev)
+    return flow
 
 
 def simulated_ego_corners(

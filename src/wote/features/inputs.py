@@ -5,9 +5,10 @@ them and as inference builds them, so the model sees the same bytes in both.
 x * 255 and ``lidar (C, G, G)`` uint8 = x * hist_max_per_pixel, each float32 where that would not
 be lossless; ``bev_raster (F, H, W)`` uint8 BEV labels of the last F frames; ``analytic_future
 (K, H, W)`` uint8, the analytic world model's map and constant-velocity objects at the K future
-times, :mod:`wote.features.analytic`); :func:`decode_inputs` turns them into the model's
-unbatched tensors (``ego_status``, ``camera``, ``lidar``, ``bev_raster (L * F, H, W)`` one-hot,
-``analytic_future`` kept as uint8 labels).
+times, :mod:`wote.features.analytic`; ``analytic_flow (K, 2, H, W)`` float16, the same forecast
+as a forward flow in pixels, the fine path's motion prior); :func:`decode_inputs` turns them into
+the model's unbatched tensors (``ego_status``, ``camera``, ``lidar``, ``bev_raster (L * F, H,
+W)`` one-hot, ``analytic_future`` kept as uint8 labels, ``analytic_flow`` float32).
 
 The sensor randomness of an observation is a function of (seed, token) only
 (:func:`sensor_rng`), so a scene's features do not depend on the order scenes are processed in.
@@ -25,7 +26,7 @@ import torch
 from torch import Tensor
 
 from wote.core.observation import Observation
-from wote.features.analytic import analytic_future_base
+from wote.features.analytic import analytic_flow, analytic_future_base
 from wote.features.bev import NUM_BEV_CLASSES, BevConfig, bev_semantic_map
 from wote.features.transfuser import (
     TransfuserFeatureConfig,
@@ -34,7 +35,8 @@ from wote.features.transfuser import (
 )
 from wote.sensors.common import ego_pose
 
-INPUTS = ("camera", "lidar", "bev_raster", "analytic_future")
+INPUTS = ("camera", "lidar", "bev_raster", "analytic_future", "analytic_flow")
+ANALYTIC_INPUTS = frozenset({"analytic_future", "analytic_flow"})  # read the future times
 CAMERA_SCALE = 255.0
 
 
@@ -49,7 +51,7 @@ class InputSpec:
     bev_raster_frames: int = 1
     bev_raster_interval_frames: int = 5
     sensor_seed: int = 0
-    future_times_s: tuple[float, ...] = ()  # of ``analytic_future``
+    future_times_s: tuple[float, ...] = ()  # of ``analytic_future`` and ``analytic_flow``
 
     def __post_init__(self) -> None:
         unknown = set(self.inputs) - set(INPUTS)
@@ -103,6 +105,9 @@ def encode_inputs(observation: Observation, spec: InputSpec) -> dict[str, np.nda
         out["bev_raster"] = bev_raster_labels(observation, spec)
     if "analytic_future" in spec.inputs:
         out["analytic_future"] = analytic_future_base(observation, spec.future_times_s, spec.bev)
+    if "analytic_flow" in spec.inputs:
+        flow = analytic_flow(observation, spec.future_times_s, spec.bev)
+        out["analytic_flow"] = flow.astype(np.float16)  # 0.03 px steps at 60 px: plenty
     return out
 
 
@@ -120,4 +125,6 @@ def decode_inputs(raw: dict[str, np.ndarray], spec: InputSpec) -> dict[str, Tens
         out["bev_raster"] = torch.from_numpy(onehot.reshape(-1, *labels.shape[1:]))
     if "analytic_future" in raw:
         out["analytic_future"] = torch.from_numpy(np.ascontiguousarray(raw["analytic_future"]))
+    if "analytic_flow" in raw:
+        out["analytic_flow"] = torch.from_numpy(np.asarray(raw["analytic_flow"], np.float32))
     return out

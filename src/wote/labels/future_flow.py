@@ -33,9 +33,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from wote.core.raster import box_pixels
 from wote.core.types import Scene, ValidationError
-from wote.features.bev import BevConfig, object_layers, paint_objects
+from wote.features.bev import BevConfig, paint_objects, rigid_flow
 from wote.sensors.common import ObjectBoxes, ego_pose, object_boxes
 
 MOTIONS = ("backward", "forward")
@@ -71,43 +70,6 @@ def future_flow(
             flow[k] = rigid_flow(later, now, bev)
             flow[k][:, covered_now & ~covered(later, bev)] = np.nan  # left: no source
     return flow
-
-
-def rigid_flow(start: ObjectBoxes, end: ObjectBoxes, bev: BevConfig) -> np.ndarray:
-    """``(2, H, W)`` pixels from each pixel of the objects ``start`` to the same point of the
-    same object in ``end`` (NaN: not in ``end``); 0 off the objects. Overlaps as painted."""
-    grid = bev.grid
-    centres = grid.pixel_centres()  # (H, W, 2)
-    n = max(int(start.index.max(initial=-1)), int(end.index.max(initial=-1))) + 1
-    slot = np.full(n, -1, np.int64)  # agent -> its row in ``end``
-    slot[end.index] = np.arange(len(end))
-    flow = np.zeros((2, *grid.shape), np.float32)
-    corners = start.corners()
-    for _, cats in object_layers(bev):
-        sel = np.flatnonzero(np.isin(start.category, cats))
-        if not len(sel):
-            continue
-        owner, rows, cols = box_pixels(corners[sel], grid)
-        box = sel[owner]
-        dst = slot[start.index[box]]  # (P,) row in ``end``, -1: not there
-        seen = dst >= 0
-        d = np.full((len(box), 2), np.nan)  # (P, 2) metres along rows, cols
-        xy = centres[rows[seen], cols[seen]]
-        d[seen] = rigid_shift(xy, start, box[seen], end, dst[seen])
-        flow[:, rows, cols] = d.T / grid.pixel_size_m
-    return flow
-
-
-def rigid_shift(
-    xy: np.ndarray, start: ObjectBoxes, i: np.ndarray, end: ObjectBoxes, j: np.ndarray
-) -> np.ndarray:
-    """``(P, 2)`` metres from points ``xy (P, 2)`` on boxes ``start[i]`` to the same points of
-    the same objects' boxes ``end[j]`` (their rigid motion from one to the other)."""
-    p = xy - start.center_m[i]
-    turn = end.heading_rad[j] - start.heading_rad[i]
-    c, s = np.cos(turn), np.sin(turn)
-    p1 = np.stack([c * p[:, 0] - s * p[:, 1], s * p[:, 0] + c * p[:, 1]], -1) + end.center_m[j]
-    return p1 - xy
 
 
 def covered(boxes: ObjectBoxes, bev: BevConfig) -> np.ndarray:

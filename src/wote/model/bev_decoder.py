@@ -182,16 +182,18 @@ class BEVSemanticDecoder(nn.Module):
         fine: Tensor | None = None,
         ego_corners: Tensor | None = None,
         future: bool = False,
+        prior: Tensor | None = None,
     ) -> tuple[Tensor, Tensor | None]:
         """:meth:`forward` and the fine path's flow (M, 2, H, W) in pixels (d_row, d_col) where
-        it has one (futures with ``fine.flow``), else None."""
+        it has one (futures with ``fine.flow``), else None. ``prior`` (M, 2, H, W) pixels: the
+        forward flow's prior (``fine.flow_prior``)."""
         x = self.features(tokens)  # (M, hid, h_t, w_t) over the target extent
         flow = None
         if self.fine is not None:
             if fine is None:
                 raise ValueError("bev_decoder.fine is on: the decoder needs the fine map")
             x = self.resize(x)
-            extra, flow = self.fine(x, fine, ego_corners, future)
+            extra, flow = self.fine(x, fine, ego_corners, future, prior)
             x = torch.cat([x, extra], dim=1)
         return self.resize(self.head(x)), None if flow is None else flow_pixels(flow)
 

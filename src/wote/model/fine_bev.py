@@ -25,6 +25,15 @@ resolution, and leaves the tokens, the world model and the reward model as they 
   and 16 pixels by default), so the flow gets a gradient from content up to half the largest
   window away, not only from the next pixel; ``flow_cell_px`` > 1 averages the flow over blocks
   of that many pixels, so each block's motion is learned from all its pixels' gradients.
+- ``flow_prior = "constant_velocity"`` (forward motion only): the flow is the analytic world
+  model's constant-velocity forecast of the objects seen in the past frames
+  (``features['analytic_flow']``, :func:`wote.features.analytic.analytic_flow`) plus the learned
+  flow, which starts at zero and so learns the correction. Supervised forward without it, the
+  flow learns about a sixth of the vehicles' motion in 8 CPU epochs; the prior gives the rest
+  from the observation, so the learning goes where constant velocity is wrong. The prior reads
+  the observation's object tracks, as the analytic world model does: with the LiDAR encoder the
+  agent is then no longer sensor-only. With a prior, :func:`zero_flow` leaves the prior
+  ("constant velocity", not "nothing moves").
 - ``ego_box``: the ego box at the pose the world model is given (``world_model.ego_pose =
   simulated``), rasterised on the target grid as one more input channel. The token splat puts the
   action at that pose with 8 m cells; this is the same information at 0.5 m. The current map gets
@@ -42,6 +51,8 @@ from torch import Tensor, nn
 from wote.labels.future_flow import MOTIONS
 from wote.model.layers import box_masks, crop_slices
 
+FLOW_PRIORS = ("none", "constant_velocity")
+
 
 @dataclass(frozen=True)
 class FineBEVConfig:
@@ -54,6 +65,9 @@ class FineBEVConfig:
     # "forward": it lives on the current pixels, is read from the tokens and the fine map, and
     # moves (splats) each current pixel to where it goes
     motion: str = "backward"
+    # "none" | "constant_velocity": the forward flow starts from the observed objects'
+    # constant-velocity motion (features['analytic_flow']) and learns the correction
+    flow_prior: str = "none"
 
     def __post_init__(self) -> None:
         if self.flow_cell_px < 1 or any(p < 2 for p in self.pools):
@@ -63,6 +77,15 @@ class FineBEVConfig:
             )
         if self.motion not in MOTIONS:
             raise ValueError(f"bev_decoder.fine.motion: {self.motion!r} not in {MOTIONS}")
+        if self.flow_prior not in FLOW_PRIORS:
+            raise ValueError(
+                f"bev_decoder.fine.flow_prior: {self.flow_prior!r} not in {FLOW_PRIORS}"
+            )
+        if self.flow_prior != "none" and not (self.flow and self.motion == "forward"):
+            raise ValueError(
+                f"bev_decoder.fine.flow_prior={self.flow_prior!r} is a forward flow: needs "
+                f"fine.flow and fine.motion=forward (got flow={self.flow}, motion={self.motion!r})"
+            )
 
     @property
     def enabled(self) -> bool:
@@ -185,10 +208,16 @@ class FineHead(nn.Module):
             nn.init.zeros_(self.flow.bias)
 
     def forward(
-        self, x: Tensor, fine: Tensor, ego_corners: Tensor | None, future: bool
+        self,
+        x: Tensor,
+        fine: Tensor,
+        ego_corners: Tensor | None,
+        future: bool,
+        prior: Tensor | None = None,
     ) -> tuple[Tensor, Tensor | None]:
         """-> the head's extra inputs (M, head_channels, H, W) and, for futures with a flow, the
-        flow (M, 2, H, W) in normalised grid units (see :func:`warp`)."""
+        flow (M, 2, H, W) in normalised grid units (see :func:`warp`). ``prior`` (M, 2, H, W):
+        the forward flow's prior in pixels (d_row, d_col), needed with ``cfg.flow_prior``."""
         source = with_blurred(fine, self.cfg.pools) if self.flow is not None else fine
         repeats, rest = divmod(x.shape[0], fine.shape[0])  # blurred once per scene, then shared
         if rest:
@@ -198,6 +227,13 @@ class FineHead(nn.Module):
         if future and self.flow is not None and self.cfg.motion == "forward":
             now = source[:, : fine.shape[1]]  # the fine map itself, before its blurred copies
             flow = self.flow_field(torch.cat([x, now], dim=1))
+            if self.cfg.flow_prior != "none":
+                if prior is None:
+                    raise ValueError(
+                        f"bev_decoder.fine.flow_prior={self.cfg.flow_prior!r}: the decoder "
+                        "needs the prior flow (features['analytic_flow'])"
+                    )
+                flow = flow + normalised_flow(prior.to(flow.dtype))
             source = splat(source, flow)
         elif future and self.flow is not None:
             flow = self.flow_field(x)
@@ -222,6 +258,13 @@ def flow_pixels(flow: Tensor) -> Tensor:
     d_col), the units of :func:`wote.labels.future_flow.future_flow`."""
     h, w = flow.shape[-2:]
     return torch.stack([flow[..., 1, :, :] * (h / 2), flow[..., 0, :, :] * (w / 2)], dim=-3)
+
+
+def normalised_flow(pixels: Tensor) -> Tensor:
+    """The inverse of :func:`flow_pixels`: pixels (..., 2, H, W) (d_row, d_col) -> normalised
+    grid units (x: columns, y: rows)."""
+    h, w = pixels.shape[-2:]
+    return torch.stack([pixels[..., 1, :, :] * (2 / w), pixels[..., 0, :, :] * (2 / h)], dim=-3)
 
 
 def zero_flow(model: nn.Module) -> int:

@@ -317,7 +317,8 @@ class WoTE(nn.Module):
         if return_bev and targets is not None and "sampled_index" in targets:
             position = self._positions(index, targets["sampled_index"].long())  # (B, S)
             if isinstance(self.world_model, BEVWorldModel):
-                future = self.decode_futures(states[1:], position, fine, corners)
+                prior = features.get("analytic_flow")
+                future = self.decode_futures(states[1:], position, fine, corners, prior)
                 future_logits, future_flow = future if future is not None else (None, None)
         return WoTEOutput(
             trajectory=trajectory,
@@ -383,10 +384,12 @@ class WoTE(nn.Module):
         position: Tensor,
         fine: Tensor | None = None,
         corners: Tensor | None = None,
+        prior: Tensor | None = None,
     ) -> tuple[Tensor, Tensor | None] | None:
-        """Future states K x (B*M, hw, c), positions (B, S), the fine map (B, C_f, H, W) and the
-        ego boxes (B, M, K, 4, 2) when the decoder has a fine path -> logits (B, S, K, L, H, W)
-        and the fine path's flow (B, S, K, 2, H, W) in pixels (None without one)."""
+        """Future states K x (B*M, hw, c), positions (B, S), the fine map (B, C_f, H, W), the
+        ego boxes (B, M, K, 4, 2) and the flow prior (B, K, 2, H, W) pixels when the decoder has
+        a fine path (and ``fine.flow_prior``) -> logits (B, S, K, L, H, W) and the fine path's
+        flow (B, S, K, 2, H, W) in pixels (None without one)."""
         if not futures:  # world model off: nothing to decode
             return None
         b, s = position.shape
@@ -397,7 +400,11 @@ class WoTE(nn.Module):
         decoder = self.bev_decoder if self.future_bev_decoder is None else self.future_bev_decoder
         if fine is not None:  # the decoder shares each sample's fine map among its S*K futures
             corners = None if corners is None else corners[rows, position].flatten(0, 2)
-        logits, flow = decoder.decode(tokens, fine, corners, future=True)
+        if prior is not None:  # the same forecast for each of a scene's S futures
+            if prior.shape[1] != k:
+                raise ValueError(f"features['analytic_flow']: {prior.shape[1]} times for {k} steps")
+            prior = prior[:, None].expand(b, s, *prior.shape[1:]).flatten(0, 2)
+        logits, flow = decoder.decode(tokens, fine, corners, future=True, prior=prior)
         flow = None if flow is None else flow.view(b, s, k, *flow.shape[1:])
         return logits.view(b, s, k, *logits.shape[1:]), flow
 

@@ -16,7 +16,8 @@ shorter than 4 s; also listed in the manifest), and per scene ``"{i}/{name}"``:
 * inputs (no ground truth, :func:`wote.features.inputs.encode_inputs` of the scene's observation):
   ``status (8,)`` float32; ``camera (3, H, W)`` uint8 = x * 255 and ``lidar (C, G, G)`` uint8 =
   x * hist_max_per_pixel (float32 when that is not lossless); ``bev_raster (F, H, W)`` uint8;
-  ``analytic_future (K, H, W)`` uint8 (the analytic world model's input, ``wote_analytic``);
+  ``analytic_future (K, H, W)`` uint8 (the analytic world model's input, ``wote_analytic``),
+  ``analytic_flow (K, 2, H, W)`` float16 (the fine path's constant-velocity motion prior);
 * targets: ``trajectory (8, 3)`` float32, ``bev_semantic (H, W)`` uint8; with anchors
   ``sim_rewards (N, 5)`` float32 (NC, DAC, EP, TTC, comfort), ``future_base (K, H, W)`` uint8 (map
   and logged objects at each future time, t0 frame, no ego), ``ego_corners (N, K, 4, 2)`` float64
@@ -51,7 +52,7 @@ from wote.core.types import Scene, Trajectory, ValidationError
 from wote.data.dataset import scene_files
 from wote.data.readers.scene_json import load_scene_json
 from wote.data.store import read_shard
-from wote.features.inputs import InputSpec, encode_inputs
+from wote.features.inputs import ANALYTIC_INPUTS, InputSpec, encode_inputs
 from wote.features.transfuser import TransfuserFeatureConfig
 from wote.labels.anchor_scores import (
     REWARD_INDEX,
@@ -96,7 +97,7 @@ class CacheSpec:
             self.bev_raster_frames,
             self.bev_raster_interval_frames,
             self.sensor_seed,
-            self.future_times_s if "analytic_future" in self.inputs else (),
+            self.future_times_s if ANALYTIC_INPUTS & set(self.inputs) else (),
         )
 
 

@@ -82,6 +82,8 @@ def model_inputs(config: TrainConfig) -> tuple[str, ...]:
     if config.agent == "ego_mlp":
         return ()
     extra = ("analytic_future",) if config.agent == "wote_analytic" else ()
+    if config.agent == "wote" and config.model.bev_decoder.fine.flow_prior == "constant_velocity":
+        extra = ("analytic_flow",)
     return (*required_inputs(config.model.encoder), *extra)
 
 
@@ -182,6 +184,11 @@ def check_config(config: TrainConfig) -> None:
         errors.append(
             f"loss.future_flow_weight={config.loss.future_flow_weight} supervises the fine "
             "path's flow: needs model.bev_decoder.fine.channels > 0, fine.flow and a world model"
+        )
+    if fine.flow_prior != "none" and (len(times) != k or not fine.enabled):
+        errors.append(
+            f"model.bev_decoder.fine.flow_prior={fine.flow_prior!r}: needs the fine path "
+            f"(fine.channels > 0) and {k} future times (one a step), got {times}"
         )
     if supervises_flow(config) and d.sim.agents != "log_replay":
         errors.append(
