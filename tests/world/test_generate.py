@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import json
 from dataclasses import replace
 from pathlib import Path
@@ -13,7 +12,7 @@ import pytest
 from wote.core.config import load_config
 from wote.core.types import ValidationError
 from wote.data.dataset import iter_scenes
-from wote.data.store import read_shard
+from wote.data.store import read_shard, scene_to_arrays
 from wote.world.generate import FORMAT, DatasetConfig, content_hash, generate_dataset
 from wote.world.sampling import SamplingConfig
 from wote.world.scenarios import FAMILIES, ScenarioConfig, ScenarioMix, make_setup
@@ -125,37 +124,62 @@ def test_ray_backend(tmp_path, ray_cluster):
         assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
 
 
+PRESETS = Path(__file__).resolve().parents[1] / "data" / "world_presets"  # see its README
+
+
+def assert_close_arrays(arrays: dict[str, np.ndarray], reference: Path) -> None:
+    """``arrays`` equal the recorded ``reference`` (npz): the same names, dtypes and shapes,
+    integers, booleans and strings exactly, floats to 1e-9. Not a hash: the last bits of numpy's
+    float math follow the CPU's SIMD level (README of ``tests/data/world_presets``)."""
+    with np.load(reference) as ref:
+        assert sorted(arrays) == sorted(ref.files), f"{reference.name}: other arrays"
+        for name in ref.files:
+            a, b = arrays[name], ref[name]
+            assert (a.dtype, a.shape) == (b.dtype, b.shape), f"{reference.name}: {name}"
+            if a.dtype.kind == "f":
+                np.testing.assert_allclose(a, b, rtol=0, atol=1e-9, err_msg=name)
+            else:
+                np.testing.assert_array_equal(a, b, err_msg=name)
+
+
+def scene_arrays(split: Path) -> dict[str, np.ndarray]:
+    """Every array of a split's scenes, as ``{"<i>/<name>": array}`` in shard order."""
+    out = {}
+    for i, (_, scene, _, _) in enumerate(iter_scenes(split)):
+        for name, value in scene_to_arrays(scene).items():
+            out[f"{i}/{name}"] = np.asarray(value)
+    return out
+
+
 def test_the_world_v1_preset_makes_the_scenes_of_earlier_releases(tmp_path):
     """configs/world_v1.yaml turns off everything the closed-loop release added to the world
-    (lights, stop signs, new families, traffic fixes): the scenes are byte for byte those of the
-    world before it (content hash recorded from that code, main db8b7e9, 6 val scenes, seed 7)."""
+    (lights, stop signs, new families, traffic fixes): the scenes are those of the world before
+    it (recorded from that code, main db8b7e9, 6 val scenes, seed 7)."""
     repo = Path(__file__).resolve().parents[2]
     config = load_config(DatasetConfig, repo / "configs" / "world_v1.yaml", [])
-    index = generate_dataset(tmp_path / "v1", "val", 6, 7, 1, config, progress=False)
-    sha = [s["content_sha256"] for s in index["shards"]]
-    assert sha == ["c5724eaad36dd50dfa25ad581679962fc154c5f17e1897e513ca455cdf73f7b5"]
+    generate_dataset(tmp_path / "v1", "val", 6, 7, 1, config, progress=False)
+    assert_close_arrays(scene_arrays(tmp_path / "v1"), PRESETS / "v1_scenes.npz")
 
 
 def test_the_world_v2_preset_makes_the_scenes_of_the_world_before_its_calibration(tmp_path):
     """configs/world_v2.yaml restores the event ranges of the world before their calibration
-    against real logs (issue 17): the scenes are byte for byte those of that world (content
-    hash recorded from that code, main ae8a45c, 6 val scenes, seed 7; the map's stop lines came
-    after 921faf2, where the branch began), and so are the logs of every family whose events
-    were recalibrated, in every variant (these logs hold no map: 921faf2's hash)."""
+    against real logs (issue 17): the scenes are those of that world (recorded from that code,
+    main ae8a45c, 6 val scenes, seed 7; the map's stop lines came after 921faf2, where the branch
+    began), and so are the logs of every family whose events were recalibrated, in every variant
+    (these logs hold no map: recorded from 921faf2)."""
     repo = Path(__file__).resolve().parents[2]
     config = load_config(DatasetConfig, repo / "configs" / "world_v2.yaml", [])
-    index = generate_dataset(tmp_path / "v2", "val", 6, 7, 1, config, progress=False)
-    sha = [s["content_sha256"] for s in index["shards"]]
-    assert sha == ["45aa167876d7ec085ccd4517fefe91bbc34d644a8bd1a7ed6b9bdc4cc37a2b0a"]
-    before = "2e4ea2a7f7d14bdc9319895fb3863ebfae12e7c5a13aa5740c0724b376808ecb"  # main 921faf2
-    assert _event_family_logs_sha(config) == before
-    assert _event_family_logs_sha(DatasetConfig()) != before  # the calibrated world differs
+    generate_dataset(tmp_path / "v2", "val", 6, 7, 1, config, progress=False)
+    assert_close_arrays(scene_arrays(tmp_path / "v2"), PRESETS / "v2_scenes.npz")
+    assert_close_arrays(_event_family_logs(config), PRESETS / "v2_event_logs.npz")
+    with pytest.raises(AssertionError):  # the calibrated world differs
+        assert_close_arrays(_event_family_logs(DatasetConfig()), PRESETS / "v2_event_logs.npz")
 
 
-def _event_family_logs_sha(config: DatasetConfig) -> str:
-    """sha256 of the poses of short logs of every variant of the recalibrated families."""
+def _event_family_logs(config: DatasetConfig) -> dict[str, np.ndarray]:
+    """The poses (every 4th frame) of short logs of every variant of the recalibrated families."""
     world = replace(config.world, duration_s=8.0, warmup_s=1.0)
-    h = hashlib.sha256()
+    out = {}
     for family, variant in [
         ("lead_brake", "stop"),
         ("lead_brake", "slow"),
@@ -166,6 +190,6 @@ def _event_family_logs_sha(config: DatasetConfig) -> str:
     ]:
         rng = np.random.default_rng(11)
         log = run(make_setup(family, rng, config.scenario, variant=variant), world, rng)
-        for a in (log.ego_pose, log.veh_pose, log.ped_pose):
-            h.update(np.ascontiguousarray(a).tobytes())
-    return h.hexdigest()
+        for name in ("ego_pose", "veh_pose", "ped_pose"):
+            out[f"{family}/{variant}/{name}"] = np.asarray(getattr(log, name))[::4]
+    return out
