@@ -18,6 +18,8 @@ from wote.features.analytic import (
     simulated_ego_corners,
 )
 from wote.features.bev import BevClass, BevConfig, paint_objects
+from wote.labels.future_flow import future_flow
+from wote.sensors.common import ego_pose
 
 BEV = BevConfig(pixel_size_m=0.5, height_px=128, width_px=128)  # x in [0, 64) m
 
@@ -89,3 +91,27 @@ def test_flow_moves_each_object_pixel_by_its_constant_velocity():
     np.testing.assert_array_equal(
         analytic_flow(observe(replace(scene, agents=moved)), (2.0, 4.0), BEV), flow
     )
+
+
+def test_splatting_the_current_car_along_its_flow_lands_it_where_the_log_has_it():
+    """benchmarks/splat_ceiling.py: the lead car drives at constant velocity, so both the prior
+    and the logged flow splat its t0 pixels onto its future box; a zero flow does not."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    from splat_ceiling import splat_mask, vehicles
+
+    scene = make_scene()
+    origin = ego_pose(scene, scene.t0_index)
+    now = vehicles(scene, scene.t0_index, origin, BEV)
+    later = vehicles(scene, scene.t0_index + round(2.0 / scene.dt_s), origin, BEV)
+    assert now.sum() > 20 and not (now & later).any()  # 12 m on: the boxes do not overlap
+
+    def iou(flow: np.ndarray) -> float:
+        moved = splat_mask(now, flow, 0.5)[0]
+        return (moved & later).sum() / (moved | later).sum()
+
+    assert iou(analytic_flow(observe(scene), (2.0,), BEV)) > 0.9
+    assert iou(future_flow(scene, (2.0,), BEV, "forward")) > 0.9
+    assert iou(np.zeros((1, 2, *BEV.grid.shape), np.float32)) == 0.0
