@@ -85,13 +85,13 @@ def main() -> None:
         n += 1
         origin = ego_pose(scene, scene.t0_index)
         now = vehicles(scene, scene.t0_index, origin, source_bev)
-        frames = [scene.t0_index + round(t / scene.dt_s) for t in times]
-        later = np.stack([vehicles(scene, f, origin, bev) for f in frames])  # (K, H, W)
-        flows = {
+        flows = {  # future_flow first: it names the scene whose log ends before the times
+            "logged": future_flow(scene, times, source_bev, "forward"),
             "zero": np.zeros((len(times), 2, *source_bev.grid.shape), np.float32),
             "constant_velocity": analytic_flow(observe(scene), times, source_bev),
-            "logged": future_flow(scene, times, source_bev, "forward"),
         }
+        frames = [scene.t0_index + round(t / scene.dt_s) for t in times]
+        later = np.stack([vehicles(scene, f, origin, bev) for f in frames])  # (K, H, W)
         for i, name in enumerate(FLOWS):
             moved = splat_mask(now, flows[name], args.threshold)[crop]
             inter[i] += (moved & later).sum(axis=(1, 2))

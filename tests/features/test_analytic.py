@@ -3,7 +3,9 @@ simulated ego box, the stamped maps."""
 
 from __future__ import annotations
 
+import sys
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 from _scene import make_scene
@@ -96,9 +98,6 @@ def test_flow_moves_each_object_pixel_by_its_constant_velocity():
 def test_splatting_the_current_car_along_its_flow_lands_it_where_the_log_has_it():
     """benchmarks/splat_ceiling.py: the lead car drives at constant velocity, so both the prior
     and the logged flow splat its t0 pixels onto its future box; a zero flow does not."""
-    import sys
-    from pathlib import Path
-
     sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
     from splat_ceiling import splat_mask, vehicles
 
