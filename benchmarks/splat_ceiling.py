@@ -9,8 +9,9 @@ The one-hot vehicle layer of the current BEV is splatted with :func:`wote.model.
 vehicle lands. IoU is pooled over the scenes, as ``world_model_iou.py``'s; the target here is the
 logged objects only (no ego box painted over them), so the numbers are of the same kind as that
 script's vehicle column, not the same pixels. ``--margin-m`` splats from a source grid that
-much larger on every side and crops the result to the target (the decoder's fine map is the
-target's extent: a car off it cannot be moved onto it).
+much larger on every side (one value) or on the x_min, x_max, y_min, y_max sides (four; the
+LiDAR's 64 m x 64 m around the ego is ``32 0 0 0`` around the target) and crops the result to the
+target (the decoder's fine map is the target's extent: a car off it cannot be moved onto it).
 
     python benchmarks/splat_ceiling.py --config runs/x/config.yaml --data runs/benchmark/data/val
 """
@@ -61,19 +62,25 @@ def main() -> None:
     parser.add_argument("--data", type=Path, required=True, help="a split")
     parser.add_argument("--scenes", type=int, default=0, help="first N scenes (0 = all)")
     parser.add_argument("--threshold", type=float, default=0.5)
-    parser.add_argument("--margin-m", type=float, default=0.0, help="source grid margin")
+    parser.add_argument(
+        "--margin-m", type=float, nargs="+", default=[0.0], help="source grid margin: 1 or 4"
+    )
     args = parser.parse_args()
     config = load_config(TrainConfig, args.config)
     times, bev = future_times(config), config.data.targets.bev
-    pad = round(args.margin_m / bev.pixel_size_m)
+    if len(args.margin_m) not in (1, 4):
+        parser.error(f"--margin-m: 1 or 4 values, got {len(args.margin_m)}")
+    x0, x1, y0, y1 = (
+        round(m / bev.pixel_size_m) for m in args.margin_m * (4 // len(args.margin_m))
+    )
     source_bev = replace(
         bev,
-        x_min_m=bev.x_min_m - pad * bev.pixel_size_m,
-        y_min_m=bev.y_min_m - pad * bev.pixel_size_m,
-        height_px=bev.height_px + 2 * pad,
-        width_px=bev.width_px + 2 * pad,
+        x_min_m=bev.x_min_m - x0 * bev.pixel_size_m,
+        y_min_m=bev.y_min_m - y0 * bev.pixel_size_m,
+        height_px=bev.height_px + x0 + x1,
+        width_px=bev.width_px + y0 + y1,
     )
-    crop = np.s_[:, pad : pad + bev.height_px, pad : pad + bev.width_px]
+    crop = np.s_[:, x0 : x0 + bev.height_px, y0 : y0 + bev.width_px]
     inter = np.zeros((len(FLOWS), len(times)))
     union = np.zeros((len(FLOWS), len(times)))
     n = 0
@@ -97,8 +104,8 @@ def main() -> None:
             inter[i] += (moved & later).sum(axis=(1, 2))
             union[i] += (moved | later).sum(axis=(1, 2))
     print(
-        f"vehicle IoU of the splatted logged t0 vehicles (source margin {pad * bev.pixel_size_m:g}"
-        f" m), {n} scenes of {args.data}:"
+        f"vehicle IoU of the splatted logged t0 vehicles (source margins x_min, x_max, y_min, "
+        f"y_max {[p * bev.pixel_size_m for p in (x0, x1, y0, y1)]} m), {n} scenes of {args.data}:"
     )
     for i, name in enumerate(FLOWS):
         cells = ", ".join(

@@ -13,6 +13,9 @@ With ``fine.flow_prior`` the head's flow is the learned correction on top of the
 prior, and ``--zero-flow`` leaves the prior alone (constant velocity through the same decoder).
 With a flow, the end-point error of the flow on the vehicles' pixels against the logged motion
 (``wote.labels.future_flow``) is printed beside that of a zero flow (``flow`` in the JSON).
+``--set KEY=VALUE`` overrides the checkpoint's config at test time (fields that change no
+weights), e.g. ``model.bev_decoder.fine.margin_px=[128,128,0,0]``: the fine map of a model trained
+on the target's extent, read 32 m wider in front and behind.
 """
 
 from __future__ import annotations
@@ -37,10 +40,12 @@ def record_flow(model: torch.nn.Module) -> list[torch.Tensor]:
     out: list[torch.Tensor] = []
     for head in model.modules():
         if isinstance(head, FineHead) and head.flow is not None:
-            x0, x1, y0, y1 = head.target_m
-            scale = torch.tensor([(y1 - y0) / 2, (x1 - x0) / 2])[None, :, None, None]
 
-            def hook(module, inputs, flow, scale=scale):
+            def hook(module, inputs, flow, head=head):
+                (x0, x1, y0, y1), m = head.target_m, head.cfg.margin_px
+                h, w = flow.shape[-2:]  # the fine map's grid: the target's and its margins
+                px_x, px_y = (x1 - x0) / (h - m[0] - m[1]), (y1 - y0) / (w - m[2] - m[3])
+                scale = torch.tensor([px_y * w / 2, px_x * h / 2])[None, :, None, None]
                 out.append(flow.detach().cpu() * scale)
 
             head.flow.register_forward_hook(hook)
@@ -55,11 +60,18 @@ def main() -> None:
     parser.add_argument("--out", type=Path)
     parser.add_argument("--zero-flow", action="store_true", help="zero the flow head (see above)")
     parser.add_argument("--flow-stats", action="store_true", help="print the flow's size (above)")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="test-time config override that changes no weights, e.g. a wider fine map",
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
     scenes = [s for _, s, _, _ in iter_scenes(args.data)]
     scenes = scenes[: args.scenes] if args.scenes else scenes
-    agent = load_agent(args.checkpoint)
+    agent = load_agent(args.checkpoint, overrides=tuple(args.set))
     if args.zero_flow and not zero_flow(agent.module.model):
         parser.error(f"--zero-flow: {args.checkpoint} has no bev_decoder.fine flow head")
     flows = record_flow(agent.module.model) if args.flow_stats else []

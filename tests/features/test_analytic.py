@@ -19,7 +19,8 @@ from wote.features.analytic import (
     forecast_boxes,
     simulated_ego_corners,
 )
-from wote.features.bev import BevClass, BevConfig, paint_objects
+from wote.features.bev import BevClass, BevConfig, paint_objects, widened
+from wote.features.inputs import InputSpec, encode_inputs
 from wote.labels.future_flow import future_flow
 from wote.sensors.common import ego_pose
 
@@ -114,3 +115,20 @@ def test_splatting_the_current_car_along_its_flow_lands_it_where_the_log_has_it(
     assert iou(analytic_flow(observe(scene), (2.0,), BEV)) > 0.9
     assert iou(future_flow(scene, (2.0,), BEV, "forward")) > 0.9
     assert iou(np.zeros((1, 2, *BEV.grid.shape), np.float32)) == 0.0
+
+
+def test_a_margin_widens_the_raster_and_the_prior_around_the_same_grid():
+    """``InputSpec.margin_px``: the BEV raster and the flow prior cover the grid plus the margin,
+    and inside the margin they are the margin-free inputs."""
+    obs = observe(make_scene())
+    margin = (6, 2, 3, 1)
+    wide = widened(BEV, margin)
+    assert (wide.height_px, wide.width_px) == (136, 132)
+    assert (wide.x_min_m, wide.y_min_m) == (BEV.x_min_m - 3.0, BEV.y_min_m - 1.5)
+    plain = InputSpec(bev=BEV, inputs=("bev_raster", "analytic_flow"), future_times_s=(2.0,))
+    a = encode_inputs(obs, plain)
+    b = encode_inputs(obs, replace(plain, margin_px=margin))
+    assert b["bev_raster"].shape == (1, 136, 132) and b["analytic_flow"].shape == (1, 2, 136, 132)
+    inside = np.s_[..., 6:134, 3:131]
+    np.testing.assert_array_equal(b["bev_raster"][inside], a["bev_raster"])
+    np.testing.assert_array_equal(b["analytic_flow"][inside], a["analytic_flow"])

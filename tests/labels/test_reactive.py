@@ -11,10 +11,13 @@ from _scene import make_scene
 
 from wote.core.types import Agents, ObjectType, Trajectory
 from wote.features.bev import BevClass, BevConfig
+from wote.labels.future_flow import future_flow
 from wote.labels.reactive import (
     FutureAgentsConfig,
     anchor_agents,
+    dense_flows,
     future_bases,
+    future_flows,
     score_with_agents,
 )
 from wote.metrics.context import ScoringContext
@@ -77,6 +80,24 @@ def test_idm_follower_reacts_to_each_anchor():
     assert maps.shape == (2, 2, 32, 64)
     assert not np.array_equal(maps[0], maps[1])  # the follower is elsewhere in each future
     assert (maps == BevClass.VEHICLE).any()
+
+
+def test_reactive_flow_moves_the_follower_as_each_anchor_makes_it_move():
+    scene = follower_scene()
+    states = simulate_plans(scene, plans())
+    times = (2.0, 4.0)
+    log = anchor_agents(scene, states, FutureAgentsConfig())
+    index, values = future_flows(scene, log, times, BEV)
+    assert values.shape == (2, 2, 2, len(index)) and len(index) > 0
+    logged = future_flow(scene, times, BEV, "forward")
+    for flow in dense_flows(index, values, BEV.grid.shape):  # log replay: the logged flow
+        np.testing.assert_array_equal(flow, logged)
+    idm = anchor_agents(scene, states, FutureAgentsConfig(agents="idm"))
+    _, reactive = future_flows(scene, idm, times, BEV)
+    d_row = reactive[:, :, 0].mean(-1)  # (anchors, times): the follower's forward motion, px
+    assert d_row[0, 1] < d_row[1, 1] - 5.0  # it brakes behind the anchor that stops
+    assert np.all(d_row > 0)  # and moves on in both (the log: 1 px = 1 m at 10 m/s)
+    assert not np.array_equal(reactive[1], values[1])  # its own traffic, not the log's
 
 
 def test_unknown_policy_is_an_error():

@@ -250,6 +250,14 @@ def test_wote_loss_future_flow_term():
     no_flow = zero_output(b, m, future_bev_logits=out.future_bev_logits)
     with pytest.raises(ValueError, match="future_flow_weight"):
         wote_loss(no_flow, targets, WoTELossConfig(future_flow_weight=0.5))
+    own = {**current, "future_flow": torch.randn(b, 2, k, 2, h, w)}  # each anchor's (reactive)
+    got = wote_loss(forward, own, WoTELossConfig(future_flow_weight=0.5))["future_flow"]
+    torch.testing.assert_close(
+        got, flow_loss(expected_flow, own["future_flow"].flatten(0, 2), classes)
+    )
+    wrong = {**own, "future_flow": own["future_flow"][:, :1]}  # one anchor's for two
+    with pytest.raises(ValueError, match="does not match"):
+        wote_loss(forward, wrong, WoTELossConfig(future_flow_weight=0.5))
 
 
 def test_transfuser_baseline_loss():

@@ -20,6 +20,7 @@ from wote.features.inputs import decode_inputs, encode_inputs, sensor_rng
 from wote.features.transfuser import TransfuserFeatureConfig, build_features
 from wote.labels.anchor_scores import REWARD_INDEX, score_anchors
 from wote.labels.anchors import Anchors
+from wote.labels.reactive import FutureAgentsConfig, anchor_agents, dense_flows, future_flows
 from wote.labels.targets import TargetConfig
 from wote.scoring.score import simulate_plans
 from wote.sensors.camera import CameraConfig
@@ -202,3 +203,28 @@ def test_epoch_sampler_shuffles_per_epoch_and_splits_ranks(monkeypatch):
         assert len(part) == len(sampler) == 4
         seen += part
     assert set(seen) == set(range(30, 40))
+
+
+def test_reactive_flow_targets_are_each_sampled_anchors_own(tmp_path):
+    scenes = [  # the lead car 10 m ahead at t0, on the grid
+        replace(s, agents=replace(s.agents, xy_m=s.agents.xy_m - [20.0, -1.0]))
+        for s in make_scenes()[:2]
+    ]
+    write_shard(tmp_path / "scenes" / "a.npz", scenes)
+    anchors = make_anchors(4)  # IDM rollouts are slow: few anchors, one inputs key
+    data = config(sim=FutureAgentsConfig(agents="idm"))
+    spec = make_spec(data, ("lidar",), (2.0, 4.0), anchors, future_flow="forward")
+    folder = prepare_cache(tmp_path / "scenes", tmp_path, data, spec, anchors, progress=False)
+    ds = TrainingDataset(folder, num_sampled=2, sampling_seed=1)
+    scene = scenes[ds.index[0][1]]
+    states = simulate_plans(scene, Trajectory(anchors.poses.astype(np.float64)))
+    agents = anchor_agents(scene, states, data.sim)
+    index, values = future_flows(scene, agents, (2.0, 4.0), BEV)
+    assert len(index) and np.abs(values).max() > 1  # the scene's car moves
+    _, targets = ds[0]
+    sampled = targets["sampled_index"].numpy()
+    expected = dense_flows(index, values[sampled], BEV.grid.shape)  # (S, K, 2, H, W)
+    np.testing.assert_allclose(targets["future_flow"].numpy(), expected, atol=0.02)  # float16
+    backward = make_spec(data, ("lidar",), (2.0, 4.0), anchors, future_flow="backward")
+    with pytest.raises(ValidationError, match="forward motion only"):
+        prepare_cache(tmp_path / "scenes", tmp_path, data, backward, anchors, progress=False)

@@ -127,11 +127,18 @@ def test_other_agents_train_and_drive(tiny, tmp_path, agent):
 
 
 def flow_config(
-    cfg: TrainConfig, weight: float = 0.1, motion: str = "backward", prior: str = "none"
+    cfg: TrainConfig,
+    weight: float = 0.1,
+    motion: str = "backward",
+    prior: str = "none",
+    move_classes: bool = False,
+    margin_px: tuple[int, int, int, int] = (0, 0, 0, 0),
 ) -> TrainConfig:
     """``cfg`` with the fine path (simulated ego pose) and its flow supervised."""
     m = cfg.model
-    fine = FineBEVConfig(channels=2, motion=motion, flow_prior=prior)
+    fine = FineBEVConfig(
+        channels=2, motion=motion, flow_prior=prior, move_classes=move_classes, margin_px=margin_px
+    )
     decoder = replace(m.bev_decoder, upsample="learned", fine=fine)
     model = replace(
         m, bev_decoder=decoder, world_model=replace(m.world_model, ego_pose="simulated")
@@ -140,12 +147,18 @@ def flow_config(
 
 
 @pytest.mark.parametrize(
-    ("motion", "prior"),
-    [("backward", "none"), ("forward", "none"), ("forward", "constant_velocity")],
+    ("motion", "prior", "move_classes", "margin"),
+    [
+        ("backward", "none", False, (0, 0, 0, 0)),
+        ("forward", "none", False, (0, 0, 0, 0)),
+        ("forward", "constant_velocity", True, (4, 0, 0, 0)),  # the fine map 8 m wider behind
+    ],
 )
-def test_supervised_flow_trains_on_cached_targets(tiny, tmp_path, motion, prior):
+def test_supervised_flow_trains_on_cached_targets(
+    tiny, tmp_path, motion, prior, move_classes, margin
+):
     tiny = replace(tiny, data=replace(tiny.data, val_dataset=""))
-    cfg = flow_config(tiny, motion=motion, prior=prior)
+    cfg = flow_config(tiny, motion=motion, prior=prior, move_classes=move_classes, margin_px=margin)
     data = TrainingData(cfg, resolve_anchors(cfg, make_anchors()), tmp_path / "cache")
     data.prepare_data()
     data.setup()
@@ -153,8 +166,8 @@ def test_supervised_flow_trains_on_cached_targets(tiny, tmp_path, motion, prior)
     assert targets["future_flow"].shape == (2, 2, 16, 32)  # (K, 2, H, W), the world model's K
     assert torch.isfinite(targets["future_flow"]).any()
     assert ("analytic_flow" in features) == (prior != "none")
-    if prior != "none":  # the prior is the observation's forecast, on the same grid
-        assert features["analytic_flow"].shape == (2, 2, 16, 32)
+    if prior != "none":  # the prior is the observation's forecast, on the fine map's grid
+        assert features["analytic_flow"].shape == (2, 2, 16 + margin[0] + margin[1], 32)
     ckpt = train(cfg, tmp_path / "run", anchors=make_anchors())
     header = (tmp_path / "run" / "metrics.csv").read_text().splitlines()[0]
     assert "train/future_flow_epoch" in header
@@ -184,6 +197,13 @@ def test_config_checks_name_the_fields(tiny):
     prior = FineBEVConfig(motion="forward", flow_prior="constant_velocity")  # no fine path
     decoder = replace(tiny.model.bev_decoder, fine=prior)
     with pytest.raises(ConfigError, match="flow_prior"):
+        check_config(replace(tiny, model=replace(tiny.model, bev_decoder=decoder)))
+    decoder = replace(tiny.model.bev_decoder, fine=FineBEVConfig(move_classes=True))
+    with pytest.raises(ConfigError, match="move_classes"):
+        check_config(replace(tiny, model=replace(tiny.model, bev_decoder=decoder)))
+    wide = FineBEVConfig(channels=2, motion="forward", margin_px=(20, 0, 0, 0))  # 40 m behind
+    decoder = replace(tiny.model.bev_decoder, fine=wide)
+    with pytest.raises(ConfigError, match="margin_px.*reaches past"):  # the LiDAR covers 32 m
         check_config(replace(tiny, model=replace(tiny.model, bev_decoder=decoder)))
 
 

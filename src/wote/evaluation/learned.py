@@ -27,7 +27,13 @@ from wote.core.types import PLAN_DT_S, Trajectory, ValidationError
 from wote.features.analytic import simulated_ego_corners
 from wote.features.inputs import decode_inputs, encode_inputs
 from wote.training.checkpoints import load_module
-from wote.training.config import future_times, model_inputs, needs_ego_boxes, uses_anchors
+from wote.training.config import (
+    future_times,
+    input_margin_px,
+    model_inputs,
+    needs_ego_boxes,
+    uses_anchors,
+)
 from wote.training.dataset import make_spec
 from wote.training.module import AgentModule
 
@@ -47,7 +53,8 @@ class LearnedAgent:
         self.module = module.to(device).eval()
         self.config = module.config
         self.device = torch.device(device)
-        spec = make_spec(self.config.data, model_inputs(self.config), ()).input_spec()
+        inputs, margin = model_inputs(self.config), input_margin_px(self.config)
+        spec = make_spec(self.config.data, inputs, (), margin_px=margin).input_spec()
         self.spec = replace(spec, future_times_s=future_times(self.config))
 
     def simulator(self, observations: Sequence[Observation]) -> Callable[[Tensor], Tensor] | None:

@@ -28,7 +28,7 @@ Shape letters: N proposals, T times, H/W grid, A objects.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import IntEnum
 
 import numpy as np
@@ -97,6 +97,21 @@ class BevConfig:
     @property
     def pedestrian_label(self) -> int:
         return int(BevClass.EGO if self.authors_pedestrian_label else BevClass.PEDESTRIAN)
+
+
+def widened(bev: BevConfig, margin_px: tuple[int, int, int, int]) -> BevConfig:
+    """``bev`` larger by ``margin_px`` pixels on its x_min, x_max, y_min and y_max sides (same
+    pixel size; the original grid is rows ``m[0]:m[0] + H``, columns ``m[2]:m[2] + W``)."""
+    x0, x1, y0, y1 = margin_px
+    if min(margin_px) < 0:
+        raise ValueError(f"margin_px {margin_px}: must be >= 0")
+    return replace(
+        bev,
+        x_min_m=bev.x_min_m - x0 * bev.pixel_size_m,
+        y_min_m=bev.y_min_m - y0 * bev.pixel_size_m,
+        height_px=bev.height_px + x0 + x1,
+        width_px=bev.width_px + y0 + y1,
+    )
 
 
 def _origin(scene: Scene, frame_index: int, pose: np.ndarray | None) -> np.ndarray:

@@ -8,7 +8,9 @@ be lossless; ``bev_raster (F, H, W)`` uint8 BEV labels of the last F frames; ``a
 times, :mod:`wote.features.analytic`; ``analytic_flow (K, 2, H, W)`` float16, the same forecast
 as a forward flow in pixels, the fine path's motion prior); :func:`decode_inputs` turns them into
 the model's unbatched tensors (``ego_status``, ``camera``, ``lidar``, ``bev_raster (L * F, H,
-W)`` one-hot, ``analytic_future`` kept as uint8 labels, ``analytic_flow`` float32).
+W)`` one-hot, ``analytic_future`` kept as uint8 labels, ``analytic_flow`` float32). With
+``margin_px`` the BEV raster and the analytic flow cover the BEV grid widened by that many pixels
+on each side (:func:`wote.features.bev.widened`; the fine path's wider map).
 
 The sensor randomness of an observation is a function of (seed, token) only
 (:func:`sensor_rng`), so a scene's features do not depend on the order scenes are processed in.
@@ -27,7 +29,7 @@ from torch import Tensor
 
 from wote.core.observation import Observation
 from wote.features.analytic import analytic_flow, analytic_future_base
-from wote.features.bev import NUM_BEV_CLASSES, BevConfig, bev_semantic_map
+from wote.features.bev import NUM_BEV_CLASSES, BevConfig, bev_semantic_map, widened
 from wote.features.transfuser import (
     TransfuserFeatureConfig,
     build_features,
@@ -52,6 +54,8 @@ class InputSpec:
     bev_raster_interval_frames: int = 5
     sensor_seed: int = 0
     future_times_s: tuple[float, ...] = ()  # of ``analytic_future`` and ``analytic_flow``
+    # pixels more on the x_min, x_max, y_min, y_max sides of ``bev_raster`` and ``analytic_flow``
+    margin_px: tuple[int, int, int, int] = (0, 0, 0, 0)
 
     def __post_init__(self) -> None:
         unknown = set(self.inputs) - set(INPUTS)
@@ -88,7 +92,8 @@ def bev_raster_labels(observation: Observation, spec: InputSpec) -> np.ndarray:
     frames = [
         max(t0 - k * spec.bev_raster_interval_frames, 0) for k in range(spec.bev_raster_frames)
     ]
-    return np.stack([bev_semantic_map(past, f, origin, spec.bev) for f in reversed(frames)])
+    bev = widened(spec.bev, spec.margin_px)
+    return np.stack([bev_semantic_map(past, f, origin, bev) for f in reversed(frames)])
 
 
 def encode_inputs(observation: Observation, spec: InputSpec) -> dict[str, np.ndarray]:
@@ -106,7 +111,7 @@ def encode_inputs(observation: Observation, spec: InputSpec) -> dict[str, np.nda
     if "analytic_future" in spec.inputs:
         out["analytic_future"] = analytic_future_base(observation, spec.future_times_s, spec.bev)
     if "analytic_flow" in spec.inputs:
-        flow = analytic_flow(observation, spec.future_times_s, spec.bev)
+        flow = analytic_flow(observation, spec.future_times_s, widened(spec.bev, spec.margin_px))
         out["analytic_flow"] = flow.astype(np.float16)  # 0.03 px steps at 60 px: plenty
     return out
 

@@ -21,8 +21,9 @@ then); every other pixel 0.
 
 Objects overlap as :func:`wote.features.bev.paint_objects` paints them (the last layer wins), so
 the flow belongs to the class the map shows. The other agents follow the log (the
-``log_replay`` futures): the flow is the same for every anchor. The ego is not in the map (the
-decoder is given its box).
+``log_replay`` futures): the flow is the same for every anchor. With reactive agents each anchor
+has its own forward flow (:func:`wote.labels.reactive.future_flows`). The ego is not in the map
+(the decoder is given its box).
 
 Shape letters: K future times, H/W grid.
 """

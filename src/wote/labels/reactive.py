@@ -5,7 +5,10 @@ agents follow the log whatever the ego does) or ``idm``: each anchor is rolled o
 vehicles driven by :func:`wote.sim.idm_agents.idm_rollout`, which follows the anchor's simulated
 ego as one more leader; pedestrians, static objects and vehicles that cannot be snapped to a lane
 replay the log. With ``idm``, an anchor's label (:func:`score_with_agents`) is scored against its
-own agents, and its future BEV target draws them (:func:`future_bases`).
+own agents, its future BEV target draws them (:func:`future_bases`), and its forward flow target
+moves the t0 objects as they move (:func:`future_flows`, stored sparse: the pixels the t0 objects
+cover are the same for every anchor; a backward flow lives on each future's own objects and is not
+built).
 
 The evaluation itself stays NAVSIM's (log replay): this changes what the models are trained on,
 and is measured open loop by training on it and scoring as always.
@@ -31,12 +34,19 @@ import numpy as np
 
 from wote.core.geometry import points_to_local, wrap_atan2
 from wote.core.types import Agents, Scene, ValidationError
-from wote.features.bev import BevConfig, bev_static_map, paint_objects, rollout_time_indices
+from wote.features.bev import (
+    BevConfig,
+    bev_static_map,
+    paint_objects,
+    rigid_flow,
+    rollout_time_indices,
+)
+from wote.labels.future_flow import covered
 from wote.metrics.context import ScoringContext
 from wote.metrics.pdms import score_rows
 from wote.metrics.progress import normalise
 from wote.scoring.score import EvalConfig
-from wote.sensors.common import ObjectBoxes, ego_pose
+from wote.sensors.common import ObjectBoxes, ego_pose, object_boxes
 from wote.sim.idm_agents import IDMAgentConfig, idm_rollout
 
 AGENT_POLICIES = ("log_replay", "idm")
@@ -119,6 +129,41 @@ def future_bases(
             drawn[id(a)] = maps
         out[n] = drawn[id(a)]
     return out
+
+
+def future_flows(
+    scene: Scene,
+    agents: Sequence[Agents],
+    times_s: Sequence[float],
+    bev: BevConfig,
+    dt_s: float = 0.1,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each rollout's forward flow target, sparse: ``index (P,)`` int32, the flat grid indices of
+    the pixels the t0 objects cover (the only pixels a forward flow is not 0 on, the same for
+    every rollout), and ``values (N, K, 2, P)`` float32 pixels (d_row, d_col; NaN where the object
+    has left), each rollout's own agents moving the t0 objects; :func:`dense_flows` gives the
+    maps. With the logged agents every rollout's maps are exactly
+    ``future_flow(scene, times_s, bev, "forward")`` (tested)."""
+    origin = ego_pose(scene, scene.t0_index)
+    now = object_boxes(scene, scene.t0_index, origin)
+    index = np.flatnonzero(covered(now, bev)).astype(np.int32)
+    idx = rollout_time_indices(times_s, agents[0].valid.shape[0], dt_s)
+    values = np.empty((len(agents), len(idx), 2, len(index)), np.float32)
+    done: dict[int, np.ndarray] = {}
+    for n, a in enumerate(agents):
+        if id(a) not in done:
+            flows = [rigid_flow(now, _boxes(a, int(f), origin), bev) for f in idx]
+            done[id(a)] = np.stack([f.reshape(2, -1)[:, index] for f in flows])
+        values[n] = done[id(a)]
+    return index, values
+
+
+def dense_flows(index: np.ndarray, values: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """:func:`future_flows`' ``index (P,)`` and ``values (S, K, 2, P)`` -> ``(S, K, 2, H, W)``
+    float32 (0 off the listed pixels)."""
+    out = np.zeros((*values.shape[:3], shape[0] * shape[1]), np.float32)
+    out[..., index] = values
+    return out.reshape(*values.shape[:3], *shape)
 
 
 def _boxes(agents: Agents, frame: int, origin: np.ndarray) -> ObjectBoxes:

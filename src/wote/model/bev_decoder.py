@@ -36,7 +36,13 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from wote.model.backbones import BEVEncoderConfig
-from wote.model.fine_bev import FineBEVConfig, FineHead, FinePerception, flow_pixels
+from wote.model.fine_bev import (
+    FineBEVConfig,
+    FineHead,
+    FinePerception,
+    flow_pixels,
+    widened_extent,
+)
 from wote.model.layers import crop_slices, tokens_to_grid
 
 
@@ -158,8 +164,8 @@ class BEVSemanticDecoder(nn.Module):
             self.up2 = nn.Sequential(nn.Conv2d(hid, hid, 3, 1, 1), nn.ReLU(True))
         self.fine: FineHead | None = None
         if cfg.fine.enabled:
-            self.fine = FineHead(cfg.fine, hid, cfg.target_extent_m)
-        c_head = hid + cfg.fine.head_channels()
+            self.fine = FineHead(cfg.fine, hid, cfg.target_extent_m, cfg.num_classes)
+        c_head = hid + cfg.fine.head_channels(cfg.num_classes)
         self.head = nn.Sequential(
             nn.Conv2d(c_head, hid, 3, 1, 1), nn.ReLU(True), nn.Conv2d(hid, cfg.num_classes, 1)
         )
@@ -183,17 +189,19 @@ class BEVSemanticDecoder(nn.Module):
         ego_corners: Tensor | None = None,
         future: bool = False,
         prior: Tensor | None = None,
+        current: Tensor | None = None,
     ) -> tuple[Tensor, Tensor | None]:
         """:meth:`forward` and the fine path's flow (M, 2, H, W) in pixels (d_row, d_col) where
         it has one (futures with ``fine.flow``), else None. ``prior`` (M, 2, H, W) pixels: the
-        forward flow's prior (``fine.flow_prior``)."""
+        forward flow's prior (``fine.flow_prior``); ``current`` (B, L, H, W): the current map's
+        class probabilities (``fine.move_classes``)."""
         x = self.features(tokens)  # (M, hid, h_t, w_t) over the target extent
         flow = None
         if self.fine is not None:
             if fine is None:
                 raise ValueError("bev_decoder.fine is on: the decoder needs the fine map")
             x = self.resize(x)
-            extra, flow = self.fine(x, fine, ego_corners, future, prior)
+            extra, flow = self.fine(x, fine, ego_corners, future, prior, current)
             x = torch.cat([x, extra], dim=1)
         return self.resize(self.head(x)), None if flow is None else flow_pixels(flow)
 
@@ -224,6 +232,7 @@ def build_fine_perception(
         "lidar": ("lidar", encoder.lidar.lidar_channels),
         "bev_raster": ("bev_raster", encoder.bev_raster.in_channels),
     }[encoder.kind]
-    return FinePerception(
-        decoder.fine, key, in_channels, source_m, decoder.target_extent_m, decoder.output_size
-    )
+    target, size = decoder.target_extent_m, decoder.output_size
+    if key == "bev_raster":  # drawn as wide as the fine map (wote.features.inputs)
+        source_m = widened_extent(target, size, decoder.fine.margin_px)
+    return FinePerception(decoder.fine, key, in_channels, source_m, target, size)

@@ -34,6 +34,21 @@ resolution, and leaves the tokens, the world model and the reward model as they 
   the observation's object tracks, as the analytic world model does: with the LiDAR encoder the
   agent is then no longer sensor-only. With a prior, :func:`zero_flow` leaves the prior
   ("constant velocity", not "nothing moves").
+- ``move_classes``: the decoder's own current map (class probabilities, detached) is moved along
+  the same flow as the fine map and given to the head as L more channels (zeros for the current
+  map). Moving features adds a car's features to the road's under it, a mix the head never sees
+  at t0, and a raster head that draws the t0 vehicles at IoU 0.89 drew the moved ones at a
+  fraction of what the motion put in place; moved classes are what the head already knows how to
+  draw, and a wrong flow now costs the future's class loss directly.
+- ``margin_px`` (forward motion only): the fine map covers the target grid plus that many of its
+  pixels on the x_min, x_max, y_min, y_max sides, so that a car off the target that moves onto it
+  by a future time is on the map to be moved; the moved map is cropped to the target. The token
+  features, the ego box and the moved classes are zero on the margin. The LiDAR covers 32 m behind
+  the target; the privileged raster (and the constant-velocity prior) are then drawn that much
+  wider (``wote.features.inputs``), and the raster encoder reads the target part only
+  (:func:`narrowed`). The splat of the exact t0 vehicles along the prior reaches vehicle IoU 0.46
+  at 2 s from the target, 0.50 from 32 m behind it and 0.57 from 32 m on every side
+  (``benchmarks/splat_ceiling.py``).
 - ``ego_box``: the ego box at the pose the world model is given (``world_model.ego_pose =
   simulated``), rasterised on the target grid as one more input channel. The token splat puts the
   action at that pose with 8 m cells; this is the same information at 0.5 m. The current map gets
@@ -68,6 +83,10 @@ class FineBEVConfig:
     # "none" | "constant_velocity": the forward flow starts from the observed objects'
     # constant-velocity motion (features['analytic_flow']) and learns the correction
     flow_prior: str = "none"
+    # futures: the current map's class probabilities moved along the flow, as head input
+    move_classes: bool = False
+    # pixels the fine map extends past the target on the x_min, x_max, y_min, y_max sides
+    margin_px: tuple[int, int, int, int] = (0, 0, 0, 0)
 
     def __post_init__(self) -> None:
         if self.flow_cell_px < 1 or any(p < 2 for p in self.pools):
@@ -87,15 +106,28 @@ class FineBEVConfig:
                 f"fine.flow and fine.motion=forward (got flow={self.flow}, motion={self.motion!r})"
             )
 
+        if len(self.margin_px) != 4 or min(self.margin_px) < 0:
+            raise ValueError(
+                f"bev_decoder.fine.margin_px: {self.margin_px} must be 4 pixel counts >= 0"
+            )
+        if any(self.margin_px) and not (self.flow and self.motion == "forward"):
+            raise ValueError(
+                f"bev_decoder.fine.margin_px={self.margin_px} widens the map a forward flow "
+                f"moves: needs fine.flow and fine.motion=forward (got motion={self.motion!r})"
+            )
+        if self.move_classes and not self.flow:
+            raise ValueError("bev_decoder.fine.move_classes moves the current map: needs fine.flow")
+
     @property
     def enabled(self) -> bool:
         return self.channels > 0
 
-    def head_channels(self) -> int:
-        """Channels the fine path adds in front of the decoder's head."""
+    def head_channels(self, num_classes: int) -> int:
+        """Channels the fine path adds in front of the decoder's head (L = ``num_classes``)."""
         if not self.enabled:
             return 0
-        return self.channels * (1 + len(self.pools) if self.flow else 1) + int(self.ego_box)
+        moved = num_classes if self.move_classes else 0
+        return self.channels * (1 + len(self.pools) if self.flow else 1) + int(self.ego_box) + moved
 
 
 def conv_bn(c_in: int, c_out: int, dilation: int = 1) -> list[nn.Module]:
@@ -106,9 +138,37 @@ def conv_bn(c_in: int, c_out: int, dilation: int = 1) -> list[nn.Module]:
     ]
 
 
+def widened_extent(
+    target_m: tuple[float, ...], size: tuple[int, int], margin_px: tuple[int, ...]
+) -> tuple[float, float, float, float]:
+    """The extent (x0, x1, y0, y1) of the ``size`` grid over ``target_m`` widened by
+    ``margin_px`` of its pixels on the x_min, x_max, y_min and y_max sides."""
+    x0, x1, y0, y1 = target_m
+    px, py = (x1 - x0) / size[0], (y1 - y0) / size[1]
+    m = margin_px
+    return (x0 - m[0] * px, x1 + m[1] * px, y0 - m[2] * py, y1 + m[3] * py)
+
+
+def widened_size(size: tuple[int, ...], margin_px: tuple[int, ...]) -> tuple[int, int]:
+    return (size[0] + margin_px[0] + margin_px[1], size[1] + margin_px[2] + margin_px[3])
+
+
+def narrowed(x: Tensor, margin_px: tuple[int, ...]) -> Tensor:
+    """(..., H + m0 + m1, W + m2 + m3) -> the (..., H, W) inside the margins."""
+    h, w = x.shape[-2] - margin_px[1], x.shape[-1] - margin_px[3]
+    return x[..., margin_px[0] : h, margin_px[2] : w]
+
+
+def widen(x: Tensor, margin_px: tuple[int, ...]) -> Tensor:
+    """(..., H, W) -> (..., H + m0 + m1, W + m2 + m3), zeros on the margins."""
+    m = margin_px
+    return F.pad(x, (m[2], m[3], m[0], m[1])) if any(m) else x
+
+
 class FinePerception(nn.Module):
-    """features[key] (B, C_in, H_in, W_in) over ``source_m`` -> (B, C_f, H, W) over ``target_m``
-    on the ``output_size`` grid (crop, then bilinear resampling where the sizes differ)."""
+    """features[key] (B, C_in, H_in, W_in) over ``source_m`` -> (B, C_f, H', W') over
+    ``target_m`` widened by ``cfg.margin_px`` on the ``output_size`` grid widened as much (crop,
+    then bilinear resampling where the sizes differ)."""
 
     def __init__(
         self,
@@ -120,8 +180,15 @@ class FinePerception(nn.Module):
         output_size: tuple[int, int],
     ):
         super().__init__()
-        self.key, self.source_m, self.target_m = key, source_m, target_m
-        self.output_size = output_size
+        self.key, self.source_m = key, source_m
+        self.target_m = widened_extent(target_m, output_size, cfg.margin_px)
+        self.output_size = widened_size(output_size, cfg.margin_px)
+        (x0, x1, y0, y1), (s0, s1, t0, t1) = self.target_m, source_m
+        if x0 < s0 - 1e-6 or x1 > s1 + 1e-6 or y0 < t0 - 1e-6 or y1 > t1 + 1e-6:
+            raise ValueError(
+                f"bev_decoder.fine.margin_px={cfg.margin_px}: the fine map {self.target_m} "
+                f"reaches past features[{key!r}], which covers {source_m}"
+            )
         c = cfg.channels
         self.net = nn.Sequential(*conv_bn(in_channels, c), *conv_bn(c, c), *conv_bn(c, c, 2))
 
@@ -192,9 +259,9 @@ class FineHead(nn.Module):
     (B, C_f, H, W) of the B scenes, M = B x R maps per scene in order (scene-major), and
     optionally ego boxes (M, 4, 2) -> (M, head_channels, H, W)."""
 
-    def __init__(self, cfg: FineBEVConfig, hid: int, target_m: tuple[float, ...]):
+    def __init__(self, cfg: FineBEVConfig, hid: int, target_m: tuple[float, ...], num_classes: int):
         super().__init__()
-        self.cfg, self.target_m = cfg, target_m
+        self.cfg, self.target_m, self.num_classes = cfg, target_m, num_classes
         self.flow: nn.Conv2d | None = None
         if cfg.flow:
             reads = hid + (cfg.channels if cfg.motion == "forward" else 0)
@@ -214,19 +281,31 @@ class FineHead(nn.Module):
         ego_corners: Tensor | None,
         future: bool,
         prior: Tensor | None = None,
+        current: Tensor | None = None,
     ) -> tuple[Tensor, Tensor | None]:
         """-> the head's extra inputs (M, head_channels, H, W) and, for futures with a flow, the
         flow (M, 2, H, W) in normalised grid units (see :func:`warp`). ``prior`` (M, 2, H, W):
-        the forward flow's prior in pixels (d_row, d_col), needed with ``cfg.flow_prior``."""
+        the forward flow's prior in pixels (d_row, d_col), needed with ``cfg.flow_prior``;
+        ``current`` (B, L, H, W): the current map's class probabilities, needed for futures with
+        ``cfg.move_classes``."""
         source = with_blurred(fine, self.cfg.pools) if self.flow is not None else fine
         repeats, rest = divmod(x.shape[0], fine.shape[0])  # blurred once per scene, then shared
         if rest:
             raise ValueError(f"fine path: {x.shape[0]} maps for {fine.shape[0]} scenes")
+        margin = self.cfg.margin_px
+        if self.cfg.move_classes:
+            if not future:  # the current map is what is being drawn
+                current = x.new_zeros(fine.shape[0], self.num_classes, *x.shape[-2:])
+            elif current is None:
+                raise ValueError(
+                    "bev_decoder.fine.move_classes: the decoder needs the current map's classes"
+                )
+            source = torch.cat([source, widen(current.to(source.dtype), margin)], dim=1)
         source = source.repeat_interleave(repeats, dim=0) if repeats > 1 else source
         flow = None
         if future and self.flow is not None and self.cfg.motion == "forward":
             now = source[:, : fine.shape[1]]  # the fine map itself, before its blurred copies
-            flow = self.flow_field(torch.cat([x, now], dim=1))
+            flow = self.flow_field(torch.cat([widen(x, margin), now], dim=1))
             if self.cfg.flow_prior != "none":
                 if prior is None:
                     raise ValueError(
@@ -234,10 +313,14 @@ class FineHead(nn.Module):
                         "needs the prior flow (features['analytic_flow'])"
                     )
                 flow = flow + normalised_flow(prior.to(flow.dtype))
-            source = splat(source, flow)
-        elif future and self.flow is not None:
+            source = narrowed(splat(source, flow), margin)
+            if any(margin):  # the flow of the target's pixels, in the target grid's units
+                flow = normalised_flow(narrowed(flow_pixels(flow), margin))
+        elif future and self.flow is not None:  # backward: no margin (FineBEVConfig)
             flow = self.flow_field(x)
             source = warp(source, flow)
+        else:  # the current map, or a future that is not moved: the target's part
+            source = narrowed(source, margin)
         parts = [source]
         if self.cfg.ego_box:
             parts.append(ego_box_channel(ego_corners if future else None, x, self.target_m))

@@ -233,19 +233,25 @@ def supervised_future_flow(
 ) -> tuple[Tensor, Tensor, Tensor]:
     """The flows a target supervises with their target and classes, flattened like
     :func:`supervised_future_maps`: flow (B, S, K, 2, H, W), targets 'future_flow' (B, K_t, 2,
-    H, W) (the same for every anchor: the other agents follow the log) and the classes of the
-    pixels the flow lives on, 'future_bev_semantic' (B, S, K_t, H, W) for a backward flow or
-    'bev_semantic' (B, H, W) for a forward one -> (B*S*K_t, 2, H, W) x 2, (B*S*K_t, H, W)."""
+    H, W) (the same for every anchor: the other agents follow the log) or (B, S, K_t, 2, H, W)
+    (each sampled anchor's own: reactive agents), and the classes of the pixels the flow lives
+    on, 'future_bev_semantic' (B, S, K_t, H, W) for a backward flow or 'bev_semantic' (B, H, W)
+    for a forward one -> (B*S*K_t, 2, H, W) x 2, (B*S*K_t, H, W)."""
     target, classes = targets["future_flow"].float(), targets["future_bev_semantic"]
     if motion == "forward":  # the flow lives on the current map's pixels
         classes = targets["bev_semantic"][:, None, None].expand(-1, *classes.shape[1:3], -1, -1)
-    k, k_t = flow.shape[2], target.shape[1]
-    if k_t not in (1, k) or target.shape[-3:] != flow.shape[-3:]:
+    if target.ndim == flow.ndim - 1:  # one target for every anchor
+        target = target[:, None].expand(-1, flow.shape[1], -1, -1, -1, -1)
+    k, k_t = flow.shape[2], target.shape[2]
+    if (
+        k_t not in (1, k)
+        or target.shape[:2] != flow.shape[:2]
+        or target.shape[-3:] != flow.shape[-3:]
+    ):
         raise ValueError(
             f"future_flow target {tuple(target.shape)} does not match the flow {tuple(flow.shape)}"
         )
     flow = flow[:, :, -1:] if k_t == 1 < k else flow  # a single target: the last step
-    target = target[:, None].expand(-1, flow.shape[1], -1, -1, -1, -1)
     return flow.flatten(0, 2), target.flatten(0, 2), classes.flatten(0, 2)
 
 

@@ -46,7 +46,7 @@ from torch import Tensor, nn
 from wote.model.analytic import AnalyticWorldModel
 from wote.model.backbones import BEVEncoderConfig, BEVStateEncoder
 from wote.model.bev_decoder import BEVDecoderConfig, BEVSemanticDecoder, build_fine_perception
-from wote.model.fine_bev import FinePerception
+from wote.model.fine_bev import FinePerception, narrowed
 from wote.model.layers import trajectory_distance
 from wote.model.resnet import LoadReport, load_torchvision_state_dict
 from wote.model.reward import RewardConfig, RewardModel, final_reward
@@ -158,7 +158,11 @@ class WoTE(nn.Module):
         return sum(p.numel() for p in self.parameters() if p.requires_grad or not trainable_only)
 
     def encode_scene(self, features: dict[str, Tensor]) -> Tensor:
-        """Input features -> BEV state B_t, (B, h*w, c)."""
+        """Input features -> BEV state B_t, (B, h*w, c). A raster drawn wider for the fine path
+        (``bev_decoder.fine.margin_px``) is read inside its margins."""
+        margin = self.cfg.bev_decoder.fine.margin_px
+        if self.fine_perception is not None and self.fine_perception.key == "bev_raster":
+            features = {**features, "bev_raster": narrowed(features["bev_raster"], margin)}
         return self.bev_encoder(features)
 
     def select_anchors(self, batch: int, targets: dict[str, Tensor] | None) -> Tensor:
@@ -318,7 +322,10 @@ class WoTE(nn.Module):
             position = self._positions(index, targets["sampled_index"].long())  # (B, S)
             if isinstance(self.world_model, BEVWorldModel):
                 prior = features.get("analytic_flow")
-                future = self.decode_futures(states[1:], position, fine, corners, prior)
+                current = None  # the current map's classes, moved along the flow (move_classes)
+                if self.cfg.bev_decoder.fine.move_classes:
+                    current = bev_logits.detach().softmax(dim=1)
+                future = self.decode_futures(states[1:], position, fine, corners, prior, current)
                 future_logits, future_flow = future if future is not None else (None, None)
         return WoTEOutput(
             trajectory=trajectory,
@@ -385,11 +392,13 @@ class WoTE(nn.Module):
         fine: Tensor | None = None,
         corners: Tensor | None = None,
         prior: Tensor | None = None,
+        current: Tensor | None = None,
     ) -> tuple[Tensor, Tensor | None] | None:
         """Future states K x (B*M, hw, c), positions (B, S), the fine map (B, C_f, H, W), the
-        ego boxes (B, M, K, 4, 2) and the flow prior (B, K, 2, H, W) pixels when the decoder has
-        a fine path (and ``fine.flow_prior``) -> logits (B, S, K, L, H, W) and the fine path's
-        flow (B, S, K, 2, H, W) in pixels (None without one)."""
+        ego boxes (B, M, K, 4, 2), the flow prior (B, K, 2, H, W) pixels (``fine.flow_prior``)
+        and the current map's class probabilities (B, L, H, W) (``fine.move_classes``) when the
+        decoder has a fine path -> logits (B, S, K, L, H, W) and the fine path's flow
+        (B, S, K, 2, H, W) in pixels (None without one)."""
         if not futures:  # world model off: nothing to decode
             return None
         b, s = position.shape
@@ -404,7 +413,7 @@ class WoTE(nn.Module):
             if prior.shape[1] != k:
                 raise ValueError(f"features['analytic_flow']: {prior.shape[1]} times for {k} steps")
             prior = prior[:, None].expand(b, s, *prior.shape[1:]).flatten(0, 2)
-        logits, flow = decoder.decode(tokens, fine, corners, future=True, prior=prior)
+        logits, flow = decoder.decode(tokens, fine, corners, True, prior, current)
         flow = None if flow is None else flow.view(b, s, k, *flow.shape[1:])
         return logits.view(b, s, k, *logits.shape[1:]), flow
 

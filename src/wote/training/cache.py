@@ -29,7 +29,9 @@ shorter than 4 s; also listed in the manifest), and per scene ``"{i}/{name}"``:
 :func:`wote.labels.future_bev.stamp_future_bev` (base + corners of the sampled anchors) gives
 exactly :func:`wote.features.bev.future_bev_maps` of their rollouts, without storing N maps a
 scene. With reactive agents (``spec.sim.agents = "idm"``, :mod:`wote.labels.reactive`) the labels
-are scored here against each anchor's own agents and ``future_base`` is ``(N, K, H, W)``.
+are scored here against each anchor's own agents, ``future_base`` is ``(N, K, H, W)`` and the
+forward ``future_flow`` is sparse: ``future_flow_index (P,)`` int32 (the grid pixels the t0 objects
+cover) and ``future_flow (N, K, 2, P)`` float16 (:func:`wote.labels.reactive.future_flows`).
 
 Shape letters: N anchors, S sampled anchors, K future times, F raster frames, M scenes.
 """
@@ -63,11 +65,22 @@ from wote.labels.anchor_scores import (
 from wote.labels.anchors import Anchors
 from wote.labels.future_bev import future_bev_parts
 from wote.labels.future_flow import future_flow
-from wote.labels.reactive import FutureAgentsConfig, anchor_agents, future_bases, score_with_agents
+from wote.labels.reactive import (
+    FutureAgentsConfig,
+    anchor_agents,
+    future_bases,
+    future_flows,
+    score_with_agents,
+)
 from wote.labels.targets import TargetConfig, build_targets
 from wote.scoring.score import EvalConfig, score_scene, simulate_plans
 
 CACHE_FORMAT, CACHE_VERSION = "wote.training_cache", 1
+
+
+# CacheSpec fields added after caches were built, with their defaults as to_dict gives them: left
+# out of the key at the default, so that the caches built before them keep their keys
+LATE_FIELDS = {"margin_px": [0, 0, 0, 0]}
 
 
 @dataclass(frozen=True)
@@ -87,6 +100,7 @@ class CacheSpec:
     labels: str = ""  # "computed" or "precomputed:<anchor scores folder>"
     sim: FutureAgentsConfig = field(default_factory=FutureAgentsConfig)  # the other agents
     future_flow: str = ""  # "" | backward | forward: the futures' flow targets (labels.future_flow)
+    margin_px: tuple[int, int, int, int] = (0, 0, 0, 0)  # wider bev_raster / analytic_flow
 
     def input_spec(self) -> InputSpec:
         """How the model's inputs are built (the part of the spec inference needs too)."""
@@ -98,6 +112,7 @@ class CacheSpec:
             self.bev_raster_interval_frames,
             self.sensor_seed,
             self.future_times_s if ANALYTIC_INPUTS & set(self.inputs) else (),
+            self.margin_px,
         )
 
 
@@ -184,6 +199,11 @@ def _reactive_arrays(scene: Scene, states: np.ndarray, spec: CacheSpec) -> dict[
         out["future_base"] = future_bases(
             scene, agents, spec.future_times_s, spec.targets.bev, spec.scoring.sim.dt_s
         )
+    if spec.future_times_s and spec.future_flow:  # forward (build_cache refuses backward)
+        out["future_flow_index"], values = future_flows(
+            scene, agents, spec.future_times_s, spec.targets.bev, spec.scoring.sim.dt_s
+        )
+        out["future_flow"] = values.astype(np.float16)
     if spec.store_rollouts:
         out["rollout_poses"] = states[..., :3].astype(np.float32)
     return out
@@ -243,9 +263,12 @@ def cache_path(source: str | Path, cache_root: str | Path, spec: CacheSpec) -> t
     identity = (
         hashlib.sha256(index.read_bytes()).hexdigest() if index.is_file() else str(source.resolve())
     )
+    spec_dict = to_dict(spec)
+    for name, default in LATE_FIELDS.items():  # at its default a later field leaves the key be
+        if spec_dict.get(name) == default:
+            del spec_dict[name]
     blob = json.dumps(
-        {"format_version": CACHE_VERSION, "spec": to_dict(spec), "dataset": identity},
-        sort_keys=True,
+        {"format_version": CACHE_VERSION, "spec": spec_dict, "dataset": identity}, sort_keys=True
     )
     key = hashlib.sha256(blob.encode()).hexdigest()
     return Path(cache_root) / f"{source.resolve().name}-{key[:12]}", key
@@ -266,10 +289,10 @@ def build_cache(
         raise ValueError("build_cache: pass the anchors whose hash the spec holds")
     if anchors is not None and anchors.hash != spec.anchors_hash:
         raise ValueError("build_cache: the anchors differ from those the spec was made with")
-    if spec.future_flow and spec.sim.agents != "log_replay":
+    if spec.future_flow not in ("", "forward") and spec.sim.agents != "log_replay":
         raise ValidationError(
-            f"CacheSpec.future_flow with sim.agents={spec.sim.agents!r}: the flow target follows "
-            "the log; reactive agents' flow is not built yet"
+            f"CacheSpec.future_flow={spec.future_flow!r} with sim.agents={spec.sim.agents!r}: "
+            "reactive agents' flow targets are built for the forward motion only"
         )
     if anchors is not None and spec.labels.startswith("precomputed"):
         check_label_config(anchor_scores, spec.scoring)

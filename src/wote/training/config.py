@@ -19,6 +19,7 @@ from wote.core.types import PLAN_DT_S
 from wote.features.bev import NUM_BEV_CLASSES
 from wote.model import EgoStatusMLPConfig, WoTEConfig, WoTELossConfig
 from wote.model.backbones import lidar_map_side, required_inputs
+from wote.model.bev_decoder import build_fine_perception
 from wote.training.dataset import DataConfig
 
 AGENTS = ("wote", "wote_analytic", "model_free", "transfuser", "ego_mlp")
@@ -85,6 +86,15 @@ def model_inputs(config: TrainConfig) -> tuple[str, ...]:
     if config.agent == "wote" and config.model.bev_decoder.fine.flow_prior == "constant_velocity":
         extra = ("analytic_flow",)
     return (*required_inputs(config.model.encoder), *extra)
+
+
+def input_margin_px(config: TrainConfig) -> tuple[int, int, int, int]:
+    """Pixels by which the BEV raster and the analytic flow are wider than the BEV grid (x_min,
+    x_max, y_min, y_max sides): the fine path's ``margin_px`` for WoTE, else none."""
+    fine = config.model.bev_decoder.fine
+    if config.agent == "wote" and fine.enabled:
+        return tuple(fine.margin_px)
+    return (0, 0, 0, 0)
 
 
 def needs_ego_boxes(config: TrainConfig) -> bool:
@@ -190,10 +200,22 @@ def check_config(config: TrainConfig) -> None:
             f"model.bev_decoder.fine.flow_prior={fine.flow_prior!r}: needs the fine path "
             f"(fine.channels > 0) and {k} future times (one a step), got {times}"
         )
-    if supervises_flow(config) and d.sim.agents != "log_replay":
+    if config.agent == "wote" and fine.enabled and any(fine.margin_px):
+        enc = m.encoder
+        extent = {"transfuser": enc.transfuser, "lidar": enc.lidar, "bev_raster": enc.bev_raster}
+        try:  # the LiDAR must cover the wider fine map (the raster is drawn as wide)
+            build_fine_perception(enc, m.bev_decoder, extent[enc.kind].extent_m)
+        except (ValueError, KeyError) as e:
+            errors.append(f"model.{e}" if "margin_px" in str(e) else f"model.encoder.kind: {e}")
+    if fine.move_classes and not (fine.enabled and m.world_model.enabled):
         errors.append(
-            f"loss.future_flow_weight with data.sim.agents={d.sim.agents!r}: the flow target "
-            "follows the log (log_replay); reactive agents' flow is not built yet"
+            "model.bev_decoder.fine.move_classes moves the current map into the futures: needs "
+            "the fine path (fine.channels > 0) and a world model"
+        )
+    if supervises_flow(config) and d.sim.agents != "log_replay" and fine.motion != "forward":
+        errors.append(
+            f"loss.future_flow_weight with data.sim.agents={d.sim.agents!r}: reactive agents' "
+            f"flow targets are built for bev_decoder.fine.motion=forward (got {fine.motion!r})"
         )
     if config.optim.optimizer not in ("adam", "adamw"):
         errors.append(f"optim.optimizer: {config.optim.optimizer!r} is not adam or adamw")

@@ -16,8 +16,9 @@ future times, F raster frames, L = 8 BEV classes):
   same evaluation path); with future times ``sampled_index (S,)`` int64 and ``future_bev_semantic
   (S, K_t, H, W)`` uint8: the BEV at each time with the ego box where the **simulator** took the ego
   tracking that anchor (LQR + bicycle, log-replay agents), not the raw anchor pose on the log;
-  with ``spec.future_flow`` also ``future_flow (K_t, 2, H, W)`` float32, where each future pixel's
-  content was at t0 (pixels; NaN unknown; :mod:`wote.labels.future_flow`).
+  with ``spec.future_flow`` also ``future_flow (K_t, 2, H, W)`` float32, how each pixel's content
+  moves (pixels; NaN unknown; :mod:`wote.labels.future_flow`), or ``(S, K_t, 2, H, W)``, each
+  sampled anchor's own, with reactive agents (forward motion, :mod:`wote.labels.reactive`).
   Label maps stay uint8 here (less to move between processes); the trainer makes them long.
   With ``ego_corners`` the features also hold ``anchor_ego_corners (N, K, 4, 2)`` float32: each
   anchor's ego box where the simulator takes it from the current state (what the car can compute
@@ -45,7 +46,7 @@ from wote.features.inputs import INPUTS, decode_inputs
 from wote.features.transfuser import TransfuserFeatureConfig
 from wote.labels.anchors import Anchors
 from wote.labels.future_bev import stamp_future_bev
-from wote.labels.reactive import FutureAgentsConfig
+from wote.labels.reactive import FutureAgentsConfig, dense_flows
 from wote.labels.targets import TargetConfig
 from wote.scoring.score import EvalConfig
 from wote.training.cache import CacheSpec, build_cache, read_manifest
@@ -101,10 +102,12 @@ def make_spec(
     future_times_s: tuple[float, ...],
     anchors=None,
     future_flow: str = "",
+    margin_px: tuple[int, int, int, int] = (0, 0, 0, 0),
 ) -> CacheSpec:
     """The cache spec of a run: ``inputs`` the model reads (subset of ``INPUTS``), the future
-    BEV times, the :class:`~wote.labels.anchors.Anchors` (None: no anchor targets at all) and
-    the motion of the futures' flow targets to cache ("": none; :mod:`wote.labels.future_flow`)."""
+    BEV times, the :class:`~wote.labels.anchors.Anchors` (None: no anchor targets at all), the
+    motion of the futures' flow targets to cache ("": none; :mod:`wote.labels.future_flow`) and
+    the pixels by which the BEV raster and the analytic flow are wider than the BEV grid."""
     unknown = set(inputs) - set(INPUTS)
     if unknown:
         raise ValueError(f"inputs: unknown {sorted(unknown)}; known {INPUTS}")
@@ -129,6 +132,7 @@ def make_spec(
         labels,
         data.sim,
         future_flow if anchors is not None and future_times_s else "",
+        tuple(margin_px),
     )
 
 
@@ -236,7 +240,12 @@ class TrainingDataset(Dataset):
                 future = stamp_future_bev(base, corners[sampled], bev)
             targets["sampled_index"] = torch.from_numpy(sampled)
             targets["future_bev_semantic"] = torch.from_numpy(future)
-            if self.spec.future_flow:  # the same for every anchor (log-replay agents)
+            if self.spec.future_flow and base.ndim == 4:  # reactive: each anchor's own, sparse
+                flow = dense_flows(
+                    get("future_flow_index"), get("future_flow")[sampled], base.shape[-2:]
+                )
+                targets["future_flow"] = torch.from_numpy(flow)  # (S, K, 2, H, W)
+            elif self.spec.future_flow:  # the same for every anchor (log-replay agents)
                 targets["future_flow"] = torch.from_numpy(get("future_flow").astype(np.float32))
         return features, targets
 

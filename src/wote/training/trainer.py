@@ -42,6 +42,7 @@ from wote.training.config import (
     TrainConfig,
     check_config,
     future_times,
+    input_margin_px,
     model_inputs,
     needs_ego_boxes,
     supervises_flow,
@@ -63,6 +64,7 @@ class TrainingData(L.LightningDataModule):
             future_times(config),
             anchors,
             config.model.bev_decoder.fine.motion if supervises_flow(config) else "",
+            input_margin_px(config),
         )
         self.sources = {"train": config.data.dataset, "val": config.data.val_dataset}
         self.sets: dict[str, TrainingDataset] = {}
