@@ -30,12 +30,19 @@ def main() -> None:
     parser.add_argument("--family", nargs="+", required=True, help="scene families to draw")
     parser.add_argument("--per-family", type=int, default=1)
     parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="test-time config override for every checkpoint (fields that change no weights)",
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
     pairs = [c.split("=", 1) for c in args.checkpoints]
     if any(len(p) != 2 for p in pairs):
         parser.error("checkpoints: expected NAME=PATH")
-    agents = {name: load_agent(Path(path)) for name, path in pairs}
+    agents = {name: load_agent(Path(path), overrides=tuple(args.set)) for name, path in pairs}
     index = json.loads((args.data / "index.json").read_text())["scenes"]
     families = {s["token"]: s["family"] for s in index}
     unknown = set(args.family) - set(families.values())
