@@ -13,9 +13,11 @@ With ``fine.flow_prior`` the head's flow is the learned correction on top of the
 prior, and ``--zero-flow`` leaves the prior alone (constant velocity through the same decoder).
 With a flow, the end-point error of the flow on the vehicles' pixels against the logged motion
 (``wote.labels.future_flow``) is printed beside that of a zero flow (``flow`` in the JSON).
-``--set KEY=VALUE`` overrides the checkpoint's config at test time (fields that change no
-weights), e.g. ``model.bev_decoder.fine.margin_px=[128,128,0,0]``: the fine map of a model trained
-on the target's extent, read 32 m wider in front and behind.
+``--read-moved-classes`` (``fine.move_classes``) scores, instead of the head's output, the moved
+current map the head is given (each pixel's largest moved class probability): what the head
+would draw by copying it. ``--set KEY=VALUE`` overrides the checkpoint's config at test time
+(fields that change no weights), e.g. ``model.bev_decoder.fine.margin_px=[64,64,0,0]``: the fine
+map of a model trained on the target's extent, read 32 m wider in front and behind (0.5 m pixels).
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from wote.data.dataset import iter_scenes
 from wote.evaluation.learned import load_agent
 from wote.experiments.figures.imagination import iou_table_lines
 from wote.experiments.imagination import world_model_table
+from wote.model.bev_decoder import BEVSemanticDecoder
 from wote.model.fine_bev import FineHead, zero_flow
 
 
@@ -52,6 +55,28 @@ def record_flow(model: torch.nn.Module) -> list[torch.Tensor]:
     return out
 
 
+def read_moved_classes(model: torch.nn.Module) -> int:
+    """Make every decoder with ``fine.move_classes`` draw its futures as the moved current map
+    itself (the class whose moved probability is largest), not as its head reads it: the head's
+    bar from its own t0 map. Returns how many decoders."""
+    n = 0
+    for decoder in model.modules():
+        if not isinstance(decoder, BEVSemanticDecoder) or not decoder.cfg.fine.move_classes:
+            continue
+        classes, ego_box = decoder.cfg.num_classes, int(decoder.cfg.fine.ego_box)
+        start = decoder.head[0].in_channels - classes - ego_box  # the moved classes' channels
+
+        def hook(module, inputs, logits, start=start, classes=classes):
+            moved = inputs[0][:, start : start + classes]
+            if not moved.any():  # the current map (its moved classes are zeros): as drawn
+                return logits
+            return (moved + 1e-6).log()
+
+        decoder.head.register_forward_hook(hook)
+        n += 1
+    return n
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--checkpoint", type=Path, required=True)
@@ -60,6 +85,11 @@ def main() -> None:
     parser.add_argument("--out", type=Path)
     parser.add_argument("--zero-flow", action="store_true", help="zero the flow head (see above)")
     parser.add_argument("--flow-stats", action="store_true", help="print the flow's size (above)")
+    parser.add_argument(
+        "--read-moved-classes",
+        action="store_true",
+        help="score the moved current map itself instead of the head (fine.move_classes)",
+    )
     parser.add_argument(
         "--set",
         action="append",
@@ -74,6 +104,8 @@ def main() -> None:
     agent = load_agent(args.checkpoint, overrides=tuple(args.set))
     if args.zero_flow and not zero_flow(agent.module.model):
         parser.error(f"--zero-flow: {args.checkpoint} has no bev_decoder.fine flow head")
+    if args.read_moved_classes and not read_moved_classes(agent.module.model):
+        parser.error(f"--read-moved-classes: {args.checkpoint} has no fine.move_classes")
     flows = record_flow(agent.module.model) if args.flow_stats else []
     table = world_model_table({agent.config.agent: agent}, scenes)
     print("\n".join(iou_table_lines(table)))
