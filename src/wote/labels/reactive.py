@@ -27,7 +27,7 @@ Shape letters: N rollouts, K future times, H/W grid.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -119,16 +119,14 @@ def future_bases(
     origin = ego_pose(scene, scene.t0_index)
     static = bev_static_map(scene, origin, bev)
     idx = rollout_time_indices(times_s, agents[0].valid.shape[0], dt_s)
-    out = np.empty((len(agents), len(idx), *static.shape), np.uint8)
-    drawn: dict[int, np.ndarray] = {}
-    for n, a in enumerate(agents):
-        if id(a) not in drawn:
-            maps = np.broadcast_to(static, (len(idx), *static.shape)).copy()
-            for k, f in enumerate(idx):
-                paint_objects(maps[k], _boxes(a, int(f), origin), bev)
-            drawn[id(a)] = maps
-        out[n] = drawn[id(a)]
-    return out
+
+    def draw(a: Agents) -> np.ndarray:  # (K, H, W)
+        maps = np.broadcast_to(static, (len(idx), *static.shape)).copy()
+        for k, f in enumerate(idx):
+            paint_objects(maps[k], _boxes(a, int(f), origin), bev)
+        return maps
+
+    return _per_rollout(agents, draw)
 
 
 def future_flows(
@@ -148,14 +146,12 @@ def future_flows(
     now = object_boxes(scene, scene.t0_index, origin)
     index = np.flatnonzero(covered(now, bev)).astype(np.int32)
     idx = rollout_time_indices(times_s, agents[0].valid.shape[0], dt_s)
-    values = np.empty((len(agents), len(idx), 2, len(index)), np.float32)
-    done: dict[int, np.ndarray] = {}
-    for n, a in enumerate(agents):
-        if id(a) not in done:
-            flows = [rigid_flow(now, _boxes(a, int(f), origin), bev) for f in idx]
-            done[id(a)] = np.stack([f.reshape(2, -1)[:, index] for f in flows])
-        values[n] = done[id(a)]
-    return index, values
+
+    def move(a: Agents) -> np.ndarray:  # (K, 2, P)
+        flows = [rigid_flow(now, _boxes(a, int(f), origin), bev) for f in idx]
+        return np.stack([f.reshape(2, -1)[:, index] for f in flows])
+
+    return index, _per_rollout(agents, move)
 
 
 def dense_flows(index: np.ndarray, values: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
@@ -164,6 +160,16 @@ def dense_flows(index: np.ndarray, values: np.ndarray, shape: tuple[int, int]) -
     out = np.zeros((*values.shape[:3], shape[0] * shape[1]), np.float32)
     out[..., index] = values
     return out.reshape(*values.shape[:3], *shape)
+
+
+def _per_rollout(agents: Sequence[Agents], make: Callable[[Agents], np.ndarray]) -> np.ndarray:
+    """``make(a)`` stacked over the rollouts' agents ``(N, ...)``, made once per distinct
+    :class:`Agents` object (log replay's rollouts share one)."""
+    made: dict[int, np.ndarray] = {}
+    for a in agents:
+        if id(a) not in made:
+            made[id(a)] = make(a)
+    return np.stack([made[id(a)] for a in agents])
 
 
 def _boxes(agents: Agents, frame: int, origin: np.ndarray) -> ObjectBoxes:

@@ -52,6 +52,12 @@ class BEVEncoderConfig:
     lidar: LiDAREncoderConfig = field(default_factory=LiDAREncoderConfig)
     bev_raster: BEVRasterEncoderConfig = field(default_factory=BEVRasterEncoderConfig)
 
+    @property
+    def extent_m(self) -> tuple[float, float, float, float]:
+        """The extent of the chosen encoder's input (x0, x1, y0, y1)."""
+        chosen = {"transfuser": self.transfuser, "lidar": self.lidar, "bev_raster": self.bev_raster}
+        return chosen[self.kind].extent_m
+
 
 class LiDAREncoder(nn.Module):
     """features['lidar'] (B, C_l, Hl, Wl) -> (B, 8w, Hl/32, Wl/32) (/16 with ``last_stride=1``)."""

@@ -222,17 +222,16 @@ class BEVSemanticDecoder(nn.Module):
         return x[:, :, self.crop[0], self.crop[1]]
 
 
-def build_fine_perception(
-    encoder: BEVEncoderConfig, decoder: BEVDecoderConfig, source_m: tuple[float, ...]
-) -> FinePerception:
-    """The fine path of ``decoder.fine`` over the input of ``encoder`` (the LiDAR histogram, or
-    the privileged raster), which covers ``source_m``."""
+def build_fine_perception(encoder: BEVEncoderConfig, decoder: BEVDecoderConfig) -> FinePerception:
+    """The fine path of ``decoder.fine`` over the input of ``encoder`` (the LiDAR histogram over
+    the encoder's extent, or the privileged raster, drawn as wide as the fine map)."""
     key, in_channels = {
         "transfuser": ("lidar", encoder.transfuser.lidar_channels),
         "lidar": ("lidar", encoder.lidar.lidar_channels),
         "bev_raster": ("bev_raster", encoder.bev_raster.in_channels),
     }[encoder.kind]
     target, size = decoder.target_extent_m, decoder.output_size
+    source_m = encoder.extent_m
     if key == "bev_raster":  # drawn as wide as the fine map (wote.features.inputs)
         source_m = widened_extent(target, size, decoder.fine.margin_px)
     return FinePerception(decoder.fine, key, in_channels, source_m, target, size)

@@ -131,7 +131,7 @@ class WoTE(nn.Module):
         if cfg.bev_decoder.fine.enabled:
             if cfg.bev_decoder.fine.ego_box and wm.enabled and not self.needs_ego_boxes:
                 raise ValueError("bev_decoder.fine.ego_box needs world_model.ego_pose: simulated")
-            self.fine_perception = build_fine_perception(cfg.encoder, cfg.bev_decoder, extent)
+            self.fine_perception = build_fine_perception(cfg.encoder, cfg.bev_decoder)
 
     def set_anchors(self, anchors: Tensor | np.ndarray) -> None:
         """Replace the trajectory anchors (N, T, 3); N may differ from training (paper Table 6)."""

@@ -201,12 +201,10 @@ def check_config(config: TrainConfig) -> None:
             f"(fine.channels > 0) and {k} future times (one a step), got {times}"
         )
     if config.agent == "wote" and fine.enabled and any(fine.margin_px):
-        enc = m.encoder
-        extent = {"transfuser": enc.transfuser, "lidar": enc.lidar, "bev_raster": enc.bev_raster}
         try:  # the LiDAR must cover the wider fine map (the raster is drawn as wide)
-            build_fine_perception(enc, m.bev_decoder, extent[enc.kind].extent_m)
-        except (ValueError, KeyError) as e:
-            errors.append(f"model.{e}" if "margin_px" in str(e) else f"model.encoder.kind: {e}")
+            build_fine_perception(m.encoder, m.bev_decoder)
+        except ValueError as e:
+            errors.append(f"model.{e}")
     if fine.move_classes and not (fine.enabled and m.world_model.enabled):
         errors.append(
             "model.bev_decoder.fine.move_classes moves the current map into the futures: needs "
