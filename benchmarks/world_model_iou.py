@@ -14,10 +14,11 @@ prior, and ``--zero-flow`` leaves the prior alone (constant velocity through the
 With a flow, the end-point error of the flow on the vehicles' pixels against the logged motion
 (``wote.labels.future_flow``) is printed beside that of a zero flow (``flow`` in the JSON).
 ``--read-moved-classes`` (``fine.move_classes``) scores, instead of the head's output, the moved
-current map the head is given (each pixel's largest moved class probability): what the head
-would draw by copying it. ``--set KEY=VALUE`` overrides the checkpoint's config at test time
-(fields that change no weights), e.g. ``model.bev_decoder.fine.margin_px=[64,64,0,0]``: the fine
-map of a model trained on the target's extent, read 32 m wider in front and behind (0.5 m pixels).
+current map the head is given, read as ``fine.residual`` adds it (a landed object hides the road
+under it, no ego class; the largest class per pixel): what the head would draw by copying it.
+``--set KEY=VALUE`` overrides the checkpoint's config at test time (fields that change no
+weights), e.g. ``model.bev_decoder.fine.margin_px=[64,64,0,0]``: the fine map of a model trained
+on the target's extent, read 32 m wider in front and behind (0.5 m pixels).
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ from wote.evaluation.learned import load_agent
 from wote.experiments.figures.imagination import iou_table_lines
 from wote.experiments.imagination import world_model_table
 from wote.model.bev_decoder import BEVSemanticDecoder
-from wote.model.fine_bev import FineHead, zero_flow
+from wote.model.fine_bev import FineHead, moved_log_prior, zero_flow
 
 
 def record_flow(model: torch.nn.Module) -> list[torch.Tensor]:
@@ -57,20 +58,22 @@ def record_flow(model: torch.nn.Module) -> list[torch.Tensor]:
 
 def read_moved_classes(model: torch.nn.Module) -> int:
     """Make every decoder with ``fine.move_classes`` draw its futures as the moved current map
-    itself (the class whose moved probability is largest), not as its head reads it: the head's
-    bar from its own t0 map. Returns how many decoders."""
+    itself, not as its head reads it: the head's bar from its own t0 map. The moved map is read
+    as ``fine.residual`` reads it (:func:`moved_log_prior`: a landed object hides the road under
+    it, no ego). Returns how many decoders."""
     n = 0
     for decoder in model.modules():
         if not isinstance(decoder, BEVSemanticDecoder) or not decoder.cfg.fine.move_classes:
             continue
-        classes, ego_box = decoder.cfg.num_classes, int(decoder.cfg.fine.ego_box)
-        start = decoder.head[0].in_channels - classes - ego_box  # the moved classes' channels
+        fine, residual = decoder.fine, decoder.cfg.fine.residual
 
-        def hook(module, inputs, logits, start=start, classes=classes):
-            moved = inputs[0][:, start : start + classes]
+        def hook(module, inputs, logits, fine=fine, residual=residual):
+            extra = inputs[0][:, -fine.cfg.head_channels(fine.num_classes) :]
+            moved = fine.moved_classes(extra)
             if not moved.any():  # the current map (its moved classes are zeros): as drawn
                 return logits
-            return (moved + 1e-6).log()
+            # a residual decoder adds its (positively weighted) prior to this itself
+            return torch.zeros_like(logits) if residual else moved_log_prior(moved)
 
         decoder.head.register_forward_hook(hook)
         n += 1

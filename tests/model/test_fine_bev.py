@@ -334,3 +334,45 @@ def test_blockwise_flow_is_constant_per_cell():
     assert not torch.allclose(flow[0, :, 0, 0], flow[0, :, 4, 8])
     with pytest.raises(ValueError, match="flow_cell_px"):
         FineBEVConfig(channels=2, flow_cell_px=0)
+
+
+def test_residual_futures_start_from_the_moved_current_map():
+    """With the head's last layer at zero, a future is the moved map: the class that landed wins,
+    the ego class is left out (it moves by its box), a pixel nothing landed on is undecided, and
+    the current map is the head's alone."""
+    from wote.model.bev_decoder import BEVDecoderConfig, BEVSemanticDecoder
+
+    fine_cfg = FineBEVConfig(
+        channels=1,
+        pools=(2,),
+        motion="forward",
+        flow_prior="constant_velocity",
+        move_classes=True,
+        residual=True,
+    )
+    cfg = BEVDecoderConfig(output_size=(8, 16), hidden=4, intermediate_size=(8, 8), fine=fine_cfg)
+    dec = BEVSemanticDecoder(cfg, 16, (2, 2), (-32.0, 32.0, -32.0, 32.0))
+    torch.nn.init.zeros_(dec.head[-1].weight)
+    torch.nn.init.zeros_(dec.head[-1].bias)
+    current = torch.zeros(1, 8, 8, 16)
+    current[0, 1] = 1.0  # road everywhere
+    current[0, :, 2, 4] = 0.0
+    current[0, 5, 2, 4] = 1.0  # a car at (2, 4)
+    current[0, :, 0, 8] = 0.0
+    current[0, 7, 0, 8] = 1.0  # the ego at (0, 8)
+    prior = torch.zeros(1, 2, 8, 16)
+    prior[0, :, 2, 4] = torch.tensor([3.0, 2.0])  # the car goes 3 rows, 2 columns on
+    tokens, fine = torch.randn(1, 4, 16), torch.rand(1, 1, 8, 16)
+    logits, _ = dec.decode(tokens, fine, None, True, prior, current)
+    drawn = logits.argmax(dim=1)[0]
+    assert drawn[5, 6] == 5 and drawn[3, 3] == 1  # the car where it went, road elsewhere
+    assert (drawn != 7).all()  # the ego class is not moved
+    for row, col in ((2, 4), (0, 8)):  # the car left, the ego left out: nothing landed
+        torch.testing.assert_close(logits[0, :, row, col], logits[0, :1, row, col].expand(8))
+    assert dec.decode(tokens, fine)[0].abs().max() == 0  # the current map: the head alone
+    (logits[0, 5, 5, 6]).backward()
+    assert dec.fine.residual_scale.grad is not None
+    with pytest.raises(ValueError, match="needs move_classes"):
+        FineBEVConfig(channels=1, motion="forward", residual=True)
+    with pytest.raises(ValueError, match="BEV classes"):
+        FineHead(fine_cfg, hid=3, target_m=TARGET, num_classes=4)

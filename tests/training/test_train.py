@@ -136,8 +136,13 @@ def flow_config(
 ) -> TrainConfig:
     """``cfg`` with the fine path (simulated ego pose) and its flow supervised."""
     m = cfg.model
-    fine = FineBEVConfig(
-        channels=2, motion=motion, flow_prior=prior, move_classes=move_classes, margin_px=margin_px
+    fine = FineBEVConfig(  # moved classes come with the residual head that adds them
+        channels=2,
+        motion=motion,
+        flow_prior=prior,
+        move_classes=move_classes,
+        residual=move_classes,
+        margin_px=margin_px,
     )
     decoder = replace(m.bev_decoder, upsample="learned", fine=fine)
     model = replace(

@@ -202,8 +202,12 @@ class BEVSemanticDecoder(nn.Module):
                 raise ValueError("bev_decoder.fine is on: the decoder needs the fine map")
             x = self.resize(x)
             extra, flow = self.fine(x, fine, ego_corners, future, prior, current)
-            x = torch.cat([x, extra], dim=1)
-        return self.resize(self.head(x)), None if flow is None else flow_pixels(flow)
+            logits = self.head(torch.cat([x, extra], dim=1))
+            if future and self.cfg.fine.residual:  # the head draws the moved map's correction
+                logits = logits + self.fine.log_prior(extra)
+        else:
+            logits = self.head(x)
+        return self.resize(logits), None if flow is None else flow_pixels(flow)
 
     def resize(self, x: Tensor) -> Tensor:
         if tuple(x.shape[-2:]) == tuple(self.cfg.output_size):

@@ -40,6 +40,13 @@ resolution, and leaves the tokens, the world model and the reward model as they 
   at t0, and a raster head that draws the t0 vehicles at IoU 0.89 drew the moved ones at a
   fraction of what the motion put in place; moved classes are what the head already knows how to
   draw, and a wrong flow now costs the future's class loss directly.
+- ``residual`` (needs ``move_classes``): a future's logits are the head's plus the log of the
+  moved current map (a landed object hides the road under it, as the targets draw objects over
+  the map; the ego class is left out, as the ego moves by its box, not by the flow; renormalised
+  per pixel), scaled by one learned weight that starts at 1. The head then draws the
+  correction to the moved map, not the whole future: drawn by the head, the moved raster map
+  scored vehicle IoU 0.29 at 2 s against 0.44 for the moved map itself. A pixel nothing lands on
+  adds the same to every class, so the head alone decides there.
 - ``margin_px`` (forward motion only): the fine map covers the target grid plus that many of its
   pixels on the x_min, x_max, y_min, y_max sides, so that a car off the target that moves onto it
   by a future time is on the map to be moved; the moved map is cropped to the target. The token
@@ -57,16 +64,23 @@ resolution, and leaves the tokens, the world model and the reward model as they 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from wote.features.bev import BevClass
 from wote.labels.future_flow import MOTIONS
 from wote.model.layers import box_masks, crop_slices
 
 FLOW_PRIORS = ("none", "constant_velocity")
+# the residual's moved map: an object that lands hides the road under it, as in the targets
+# (objects are drawn over the map); the ego is left out (it moves by its box)
+OBJECT_CLASSES = [int(c) for c in (BevClass.STATIC_OBJECT, BevClass.VEHICLE, BevClass.PEDESTRIAN)]
+STUFF_CLASSES = [int(c) for c in (BevClass.BACKGROUND, BevClass.ROAD, BevClass.WALKWAY)]
+STUFF_CLASSES.append(int(BevClass.CENTERLINE))
 
 
 @dataclass(frozen=True)
@@ -85,6 +99,8 @@ class FineBEVConfig:
     flow_prior: str = "none"
     # futures: the current map's class probabilities moved along the flow, as head input
     move_classes: bool = False
+    # futures: logits = head + log(moved current map), the head draws the correction
+    residual: bool = False
     # pixels the fine map extends past the target on the x_min, x_max, y_min, y_max sides
     margin_px: tuple[int, int, int, int] = (0, 0, 0, 0)
 
@@ -117,6 +133,10 @@ class FineBEVConfig:
             )
         if self.move_classes and not self.flow:
             raise ValueError("bev_decoder.fine.move_classes moves the current map: needs fine.flow")
+        if self.residual and not self.move_classes:
+            raise ValueError(
+                "bev_decoder.fine.residual adds the moved current map: needs move_classes"
+            )
 
     @property
     def enabled(self) -> bool:
@@ -267,6 +287,14 @@ class FineHead(nn.Module):
             reads = hid + (cfg.channels if cfg.motion == "forward" else 0)
             self.flow = nn.Conv2d(reads, 2, 3, 1, 1)
             self.zero_flow()
+        self.residual_scale: nn.Parameter | None = None
+        if cfg.residual:
+            if num_classes != len(BevClass):
+                raise ValueError(
+                    f"bev_decoder.fine.residual reads the {len(BevClass)} BEV classes "
+                    f"(wote.features.bev.BevClass), got num_classes={num_classes}"
+                )
+            self.residual_scale = nn.Parameter(torch.ones(()))
 
     def zero_flow(self) -> None:
         """The identity warp: the flow head's weights and bias to zero (its initial state)."""
@@ -326,6 +354,17 @@ class FineHead(nn.Module):
             parts.append(ego_box_channel(ego_corners if future else None, x, self.target_m))
         return torch.cat(parts, dim=1), flow
 
+    def moved_classes(self, extra: Tensor) -> Tensor:
+        """The moved current map (M, L, H, W) inside the extra inputs :meth:`forward` returns
+        (``cfg.move_classes``; zeros for the current map)."""
+        start = self.cfg.channels * (1 + len(self.cfg.pools) if self.flow is not None else 1)
+        return extra[:, start : start + self.num_classes]
+
+    def log_prior(self, extra: Tensor) -> Tensor:
+        """``cfg.residual``: what a future's logits add, from the extra inputs :meth:`forward`
+        returns -> (M, L, H, W): the learned weight times :func:`moved_log_prior`."""
+        return self.residual_scale * moved_log_prior(self.moved_classes(extra))
+
     def flow_field(self, x: Tensor) -> Tensor:
         """The flow head's input (M, C, H, W) -> flow (M, 2, H, W), blockwise for
         flow_cell_px > 1."""
@@ -334,6 +373,20 @@ class FineHead(nn.Module):
             return flow
         coarse = F.avg_pool2d(flow, cell, stride=cell, ceil_mode=True)
         return F.interpolate(coarse, x.shape[-2:], mode="nearest")
+
+
+def moved_log_prior(moved: Tensor, eps: float = 0.01) -> Tensor:
+    """A moved current map (M, L, H, W) of the BEV classes -> log(q + eps): q is the map with the
+    road under a landed object hidden and without its ego class, renormalised per pixel. eps
+    bounds the log (and its gradient into the flow) where a class did not land; a pixel nothing
+    landed on gets log(eps) for every class, the same for all."""
+    objects = moved[:, OBJECT_CLASSES]
+    cover = objects.sum(dim=1, keepdim=True).clamp(max=1.0)
+    q = torch.cat([moved[:, STUFF_CLASSES] * (1 - cover), objects], dim=1)
+    q = q / q.sum(dim=1, keepdim=True).clamp_min(1e-6)
+    log_q = torch.full_like(moved, math.log(eps))  # the ego class: nothing lands
+    log_q[:, STUFF_CLASSES + OBJECT_CLASSES] = (q + eps).log()
+    return log_q
 
 
 def flow_pixels(flow: Tensor) -> Tensor:
