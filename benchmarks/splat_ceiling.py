@@ -32,7 +32,7 @@ from wote.data.dataset import iter_scenes
 from wote.features.analytic import analytic_flow
 from wote.features.bev import BevClass, BevConfig, paint_objects
 from wote.labels.future_flow import future_flow
-from wote.model.fine_bev import normalised_flow, splat
+from wote.model.bev_motion import normalised_flow, splat
 from wote.sensors.common import ego_pose, object_boxes
 from wote.training.config import TrainConfig, future_times
 

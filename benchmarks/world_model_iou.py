@@ -35,7 +35,8 @@ from wote.evaluation.learned import load_agent
 from wote.experiments.figures.imagination import iou_table_lines
 from wote.experiments.imagination import world_model_table
 from wote.model.bev_decoder import BEVSemanticDecoder
-from wote.model.fine_bev import FineHead, moved_log_prior, zero_flow
+from wote.model.bev_motion import moved_log_prior
+from wote.model.fine_bev import FineHead, zero_flow
 
 
 def record_flow(model: torch.nn.Module) -> list[torch.Tensor]:

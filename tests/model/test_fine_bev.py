@@ -1,4 +1,4 @@
-"""The decoder's fine path: blurred copies, flow warp, ego-box channel, crop, and WoTE wiring."""
+"""The decoder's fine path: perception, head (ego box, moved classes, residual), WoTE wiring."""
 
 from __future__ import annotations
 
@@ -8,49 +8,18 @@ import pytest
 import torch
 
 from wote.model import WoTE, wote_loss
+from wote.model.bev_decoder import BEVDecoderConfig, BEVSemanticDecoder
+from wote.model.bev_motion import flow_pixels
 from wote.model.fine_bev import (
     FineBEVConfig,
     FineHead,
     FinePerception,
-    flow_pixels,
-    normalised_flow,
-    splat,
-    warp,
-    with_blurred,
     zero_flow,
 )
 from wote.model.layers import box_masks
 
 TARGET = (0.0, 32.0, -32.0, 32.0)
 BOX = torch.tensor([[2.25, 1.0], [-2.25, 1.0], [-2.25, -1.0], [2.25, -1.0]])  # FL, RL, RR, FR
-
-
-def test_blurred_copies_keep_the_map_and_the_size():
-    fine, pools = torch.rand(2, 3, 16, 32), (4, 16, 5)
-    out = with_blurred(fine, pools)
-    assert out.shape == (2, 3 * (1 + len(pools)), 16, 32)
-    torch.testing.assert_close(out[:, :3], fine)
-    const = with_blurred(torch.full((1, 1, 16, 32), 0.7), pools)
-    torch.testing.assert_close(const, torch.full_like(const, 0.7))  # replicate padding
-    dot = torch.zeros(1, 1, 16, 32)
-    dot[0, 0, 8, 8] = 1.0
-    blurred = with_blurred(dot, pools)
-    for i, p in enumerate(pools, start=1):  # each copy spreads the dot over p x p pixels
-        assert int((blurred[0, i] > 0).sum()) == p * p
-        torch.testing.assert_close(blurred[0, i].sum(), torch.tensor(1.0))
-
-
-def test_warp_zero_flow_is_identity_and_one_pixel_shifts():
-    fine = torch.rand(2, 4, 8, 16)
-    torch.testing.assert_close(warp(fine, torch.zeros(2, 2, 8, 16)), fine)
-    flow = torch.zeros(2, 2, 8, 16)
-    flow[:, 1] = 2.0 / 8  # y (rows): one pixel on
-    shifted = warp(fine, flow)
-    torch.testing.assert_close(shifted[:, :, :-1], fine[:, :, 1:])  # pixel r reads row r + 1
-    assert torch.all(shifted[:, :, -1] == 0)  # read from outside the map
-    flow = torch.zeros(2, 2, 8, 16)
-    flow[:, 0] = -2.0 / 16  # x (columns): one pixel back
-    torch.testing.assert_close(warp(fine, flow)[..., 1:], fine[..., :-1])
 
 
 def test_fine_head_ego_channel_only_under_futures():
@@ -82,31 +51,6 @@ def test_fine_head_ego_channel_only_under_futures():
     assert plain(x, fine, corners, True)[1] is None
 
 
-def test_splat_moves_pixels_forward_and_leaves_holes():
-    source = torch.zeros(1, 1, 6, 8)
-    source[0, 0, 1, 2] = 1.0  # one "car" pixel
-    flow = torch.zeros(1, 2, 6, 8)
-    flow[0, 1, 1, 2] = 3.0 * 2 / 6  # its rows: 3 on (normalised: 2 / H a pixel)
-    flow[0, 0, 1, 2] = 2.0 * 2 / 8  # columns: 2 on
-    moved = splat(source, flow)
-    expected = torch.zeros_like(source)
-    expected[0, 0, 4, 4] = 1.0  # where it went; where it was is empty
-    torch.testing.assert_close(moved, expected)
-    half = torch.zeros_like(flow)
-    half[0, 1, 1, 2] = 0.5 * 2 / 6  # half a row: shared by two pixels
-    torch.testing.assert_close(splat(source, half)[0, 0, 1:3, 2], torch.tensor([0.5, 0.5]))
-    still = torch.rand(2, 3, 6, 8)  # no flow: the identity; where several land: their sum
-    torch.testing.assert_close(splat(still, torch.zeros(2, 2, 6, 8)), still)
-    both = torch.zeros(1, 1, 6, 8)
-    both[0, 0, 0, 0], both[0, 0, 0, 1] = 2.0, 4.0
-    onto = torch.zeros(1, 2, 6, 8)
-    onto[0, 0, 0, 0] = 2.0 / 8  # the first lands on the second
-    assert splat(both, onto)[0, 0, 0, 1].item() == 6.0
-    flow.requires_grad_(True)
-    (splat(source, flow) * torch.rand(1, 1, 6, 8)).sum().backward()
-    assert flow.grad.abs().sum() > 0  # the motion learns from where things land
-
-
 @pytest.mark.parametrize("motion", ["forward", "backward"])
 def test_moved_classes_follow_the_flow_and_are_empty_for_the_current_map(motion):
     prior = "constant_velocity" if motion == "forward" else "none"
@@ -132,20 +76,6 @@ def test_moved_classes_follow_the_flow_and_are_empty_for_the_current_map(motion)
         head(x, fine, None, future=True, prior=flow_px)
     with pytest.raises(ValueError, match="needs fine.flow"):
         FineBEVConfig(channels=1, flow=False, move_classes=True)
-
-
-def test_flow_pixels_match_the_warp():
-    fine = torch.rand(1, 1, 8, 16)
-    flow = torch.zeros(1, 2, 8, 16)
-    flow[:, 0], flow[:, 1] = -2.0 / 16, 2.0 / 8  # one column back, one row on
-    px = flow_pixels(flow)
-    torch.testing.assert_close(px[0, :, 0, 0], torch.tensor([1.0, -1.0]))  # (d_row, d_col)
-    torch.testing.assert_close(warp(fine, flow)[..., :-1, 1:], fine[..., 1:, :-1])
-
-
-def test_normalised_flow_inverts_flow_pixels():
-    px = torch.randn(3, 2, 8, 16)
-    torch.testing.assert_close(flow_pixels(normalised_flow(px)), px)
 
 
 def test_flow_prior_moves_the_scene_before_anything_is_learned():
@@ -340,8 +270,6 @@ def test_residual_futures_start_from_the_moved_current_map():
     """With the head's last layer at zero, a future is the moved map: the class that landed wins,
     the ego class is left out (it moves by its box), a pixel nothing landed on is undecided, and
     the current map is the head's alone."""
-    from wote.model.bev_decoder import BEVDecoderConfig, BEVSemanticDecoder
-
     fine_cfg = FineBEVConfig(
         channels=1,
         pools=(2,),

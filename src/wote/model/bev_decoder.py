@@ -36,13 +36,8 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from wote.model.backbones import BEVEncoderConfig
-from wote.model.fine_bev import (
-    FineBEVConfig,
-    FineHead,
-    FinePerception,
-    flow_pixels,
-    widened_extent,
-)
+from wote.model.bev_motion import flow_pixels
+from wote.model.fine_bev import FineBEVConfig, FineHead, FinePerception, widened_extent
 from wote.model.layers import crop_slices, tokens_to_grid
 
 
