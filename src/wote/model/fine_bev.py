@@ -322,8 +322,11 @@ class FineHead(nn.Module):
 
     def log_prior(self, extra: Tensor) -> Tensor:
         """``cfg.residual``: what a future's logits add, from the extra inputs :meth:`forward`
-        returns -> (M, L, H, W): the learned weight times :func:`moved_log_prior`."""
-        return self.residual_scale * moved_log_prior(self.moved_classes(extra))
+        returns -> (M, L, H, W): the learned weight times :func:`moved_log_prior`. The moved map
+        is detached here: through the log the flow's gradient is up to 1 / eps times the
+        head's, and it wrecked the flow (val flow loss 19 to 27 after one epoch against 5 to
+        7 without the residual); the flow learns from its own loss and the head's input."""
+        return self.residual_scale * moved_log_prior(self.moved_classes(extra).detach())
 
     def flow_field(self, x: Tensor) -> Tensor:
         """The flow head's input (M, C, H, W) -> flow (M, 2, H, W), blockwise for
