@@ -48,7 +48,10 @@ tensor operations that move a map, :func:`warp`, :func:`splat` and the residual'
   per pixel), scaled by one learned weight that starts at 1. The head then draws the
   correction to the moved map, not the whole future: drawn by the head, the moved raster map
   scored vehicle IoU 0.29 at 2 s against 0.44 for the moved map itself. A pixel nothing lands on
-  adds the same to every class, so the head alone decides there.
+  adds the same to every class, so the head alone decides there. Measured, it did not help:
+  vehicles 0.25 (raster) and 0.16 (LiDAR) at 2 s against 0.29 and 0.18 without it, and the
+  LiDAR run's ego fell from 0.83 to 0.66 (``benchmarks/RESULTS.md``); with eps = 0.01 the
+  prior nearly vetoes what the moved map lacks, the future ego box included.
 - ``margin_px`` (forward motion only): the fine map covers the target grid plus that many of its
   pixels on the x_min, x_max, y_min, y_max sides, so that a car off the target that moves onto it
   by a future time is on the map to be moved; the moved map is cropped to the target. The token
