@@ -19,7 +19,6 @@ target (the decoder's fine map is the target's extent: a car off it cannot be mo
 from __future__ import annotations
 
 import argparse
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +29,7 @@ from wote.core.observation import observe
 from wote.core.types import Scene
 from wote.data.dataset import iter_scenes
 from wote.features.analytic import analytic_flow
-from wote.features.bev import BevClass, BevConfig, paint_objects
+from wote.features.bev import BevClass, BevConfig, paint_objects, widened
 from wote.labels.future_flow import future_flow
 from wote.model.bev_motion import normalised_flow, splat
 from wote.sensors.common import ego_pose, object_boxes
@@ -73,13 +72,7 @@ def main() -> None:
     x0, x1, y0, y1 = (
         round(m / bev.pixel_size_m) for m in args.margin_m * (4 // len(args.margin_m))
     )
-    source_bev = replace(
-        bev,
-        x_min_m=bev.x_min_m - x0 * bev.pixel_size_m,
-        y_min_m=bev.y_min_m - y0 * bev.pixel_size_m,
-        height_px=bev.height_px + x0 + x1,
-        width_px=bev.width_px + y0 + y1,
-    )
+    source_bev = widened(bev, (x0, x1, y0, y1))
     crop = np.s_[:, x0 : x0 + bev.height_px, y0 : y0 + bev.width_px]
     inter = np.zeros((len(FLOWS), len(times)))
     union = np.zeros((len(FLOWS), len(times)))

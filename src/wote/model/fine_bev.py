@@ -154,7 +154,13 @@ class FineBEVConfig:
         if not self.enabled:
             return 0
         moved = num_classes if self.move_classes else 0
-        return self.channels * (1 + len(self.pools) if self.flow else 1) + int(self.ego_box) + moved
+        return self.map_channels + moved + int(self.ego_box)
+
+    @property
+    def map_channels(self) -> int:
+        """Channels of the fine map the head is given: the map, and its blurred copies with a
+        flow (the first of the head's extra inputs, before the moved classes and the ego box)."""
+        return self.channels * (1 + len(self.pools) if self.flow else 1)
 
 
 def conv_bn(c_in: int, c_out: int, dilation: int = 1) -> list[nn.Module]:
@@ -320,7 +326,7 @@ class FineHead(nn.Module):
     def moved_classes(self, extra: Tensor) -> Tensor:
         """The moved current map (M, L, H, W) inside the extra inputs :meth:`forward` returns
         (``cfg.move_classes``; zeros for the current map)."""
-        start = self.cfg.channels * (1 + len(self.cfg.pools) if self.flow is not None else 1)
+        start = self.cfg.map_channels
         return extra[:, start : start + self.num_classes]
 
     def log_prior(self, extra: Tensor) -> Tensor:
