@@ -9,6 +9,9 @@ near 0.5: it is unsure where the class is).
 
     python benchmarks/current_bev_iou.py --checkpoint runs/benchmark/train/model_free/best.ckpt \\
         --data runs/benchmark/data/val --scenes 96
+
+The map drawn is :func:`wote.model.losses.decode_bev` of the logits (``loss.bev_decode_tau``;
+``--set loss.bev_decode_tau=0.5`` reads a checkpoint with another decision).
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ from wote.data.dataset import iter_scenes
 from wote.evaluation.learned import load_agent
 from wote.experiments.imagination import IoUCounter
 from wote.features.bev import BevClass, bev_semantic_map
+from wote.model.losses import decode_bev
 
 
 def main() -> None:
@@ -33,9 +37,16 @@ def main() -> None:
     parser.add_argument("--data", type=Path, required=True)
     parser.add_argument("--scenes", type=int, default=0, help="first N scenes (0 = all)")
     parser.add_argument("--out", type=Path, help="write the numbers as JSON here")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="test-time config override that changes no weights, e.g. loss.bev_decode_tau=0.5",
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
-    agent = load_agent(args.checkpoint)
+    agent = load_agent(args.checkpoint, overrides=tuple(args.set))
     bev = agent.config.data.targets.bev
     scenes = [s for _, s, _, _ in iter_scenes(args.data)]
     scenes = scenes[: args.scenes] if args.scenes else scenes
@@ -45,7 +56,7 @@ def main() -> None:
     with torch.no_grad():
         for scene in scenes:
             logits = agent.run([observe(scene)], None, return_bev=True).bev_logits
-            pred = logits[0].argmax(0).cpu().numpy()
+            pred = decode_bev(logits[0], agent.config.loss).cpu().numpy()
             target = bev_semantic_map(scene, config=bev)
             prob = torch.softmax(logits[0].float(), dim=0).cpu().numpy()  # (L, H, W)
             onehot = np.eye(n, dtype=bool)[target].transpose(2, 0, 1)  # (L, H, W)

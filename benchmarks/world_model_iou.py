@@ -18,7 +18,9 @@ current map the head is given, read as ``fine.residual`` adds it (a landed objec
 under it, no ego class; the largest class per pixel): what the head would draw by copying it.
 ``--set KEY=VALUE`` overrides the checkpoint's config at test time (fields that change no
 weights), e.g. ``model.bev_decoder.fine.margin_px=[64,64,0,0]``: the fine map of a model trained
-on the target's extent, read 32 m wider in front and behind (0.5 m pixels).
+on the target's extent, read 32 m wider in front and behind (0.5 m pixels), or
+``loss.bev_decode_tau=0.5``: the maps drawn with the class weights' shift of the decision half
+undone (:func:`wote.model.losses.decode_bev`).
 """
 
 from __future__ import annotations

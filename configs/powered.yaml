@@ -11,6 +11,9 @@ benchmark:
   # decoders of this preset draw road and background only
   train_overrides:
     - "loss.bev_class_weights=[1, 1, 1, 1, 5, 10, 10, 20]"
+    # the decoded maps (world_model.json, pictures; no loss, no plan): the class weights' shift
+    # of the decision half undone, chosen on the val split of data seed 0 (benchmarks/RESULTS.md)
+    - "loss.bev_decode_tau=0.5"
     - "model.bev_decoder.upsample=learned"
 # issue 13 item 3: the world model told the simulated ego pose
 wote_overrides:

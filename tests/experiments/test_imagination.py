@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from wote.experiments.figures.imagination import iou_table_lines
-from wote.experiments.imagination import FlowCounter, IoUCounter
+from wote.experiments.imagination import CLASSES, FlowCounter, IoUCounter
 from wote.features.bev import BevClass
 
 
@@ -41,3 +41,34 @@ def test_flow_error_on_vehicle_pixels_beside_the_zero_flow():
     r = c.result()
     assert r["vehicle_epe_m"] == {"2s": 2.0} and r["vehicle_zero_flow_epe_m"] == {"2s": 5.0}
     assert r["moving_epe_m"] == {"2s": 2.0} and r["moving_zero_flow_epe_m"] == {"2s": 5.0}
+
+
+def test_decode_tau_pools_scenes_and_bootstraps_the_paired_difference():
+    """benchmarks/decode_tau.py: the IoU pools the scenes' pixels (not a mean of ratios), and a
+    difference the same in every scene has a point interval; a noisy one brackets its mean."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    from decode_tau import counts, paired_interval, pooled_iou
+
+    target = np.zeros((1, 1, 4, 4), np.uint8)
+    target[..., :2, :2] = BevClass.VEHICLE  # 4 vehicle pixels
+    drawn = np.zeros_like(target)
+    drawn[..., :2, :1] = BevClass.VEHICLE  # 2 of them, no false pixel
+    c = counts(drawn, target)  # (2, C, K)
+    v = list(CLASSES).index("vehicle")
+    assert c[:, v, 0].tolist() == [2, 4]
+    other = np.zeros_like(c)
+    other[1, v, 0] = 96  # a scene whose 96 vehicle pixels are all missed
+    assert pooled_iou(np.stack([c, other]))[v, 0] == 2 / 100  # (2 + 0) / (4 + 96), not 0.25
+
+    rng = np.random.default_rng(0)
+    union = np.full((50, 1, 1), 10.0)
+    a = np.stack([union * 0.6, union], axis=1)  # (N, 2, C, K): IoU 0.6 in every scene
+    b = np.stack([union * 0.4, union], axis=1)
+    mean, low, high = paired_interval(a, b, resamples=500)
+    assert np.allclose([mean, low, high], 0.2)
+    noisy = np.stack([union * rng.uniform(0.3, 0.9, (50, 1, 1)), union], axis=1)
+    mean, low, high = paired_interval(noisy, b, resamples=500)
+    assert low < mean < high and high - low < 0.2

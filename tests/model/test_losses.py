@@ -11,6 +11,7 @@ import torch
 from wote.features.bev import BevClass
 from wote.model.losses import (
     WoTELossConfig,
+    decode_bev,
     flow_loss,
     focal_loss,
     imitation_target,
@@ -76,6 +77,45 @@ def test_class_weighted_focal_loss_is_the_weighted_mean():
     torch.testing.assert_close(focal_loss(lg, tg, 0.5, 2.0, (3.0,) * 4), focal_loss(lg, tg))
     with pytest.raises(ValueError, match="4 classes"):
         focal_loss(lg, tg, 0.5, 2.0, (1.0, 2.0))
+
+
+def test_decode_bev_undoes_the_class_weights_shift():
+    # one pixel's free logits fitted by the class-weighted loss to labels that are class 1 three
+    # times in ten: the optimum is w p / sum (10 x 0.3 against 0.7), so the plain argmax paints
+    # the rare class, and tau = 1 draws the likelier one
+    weights = (1.0, 10.0)
+    target = torch.tensor([0] * 7 + [1] * 3)[None, :, None]  # (1, 10, 1): ten draws
+    logits = torch.zeros(1, 2, 1, 1, requires_grad=True)
+    opt = torch.optim.LBFGS([logits], max_iter=100)
+
+    def closure():
+        opt.zero_grad()
+        loss = focal_loss(logits.expand(1, 2, 10, 1), target, 1.0, 0.0, weights)
+        loss.backward()
+        return loss
+
+    opt.step(closure)
+    fitted = logits.detach()[0]  # (L, H, W)
+    torch.testing.assert_close(fitted.softmax(0)[:, 0, 0], torch.tensor([0.7, 3.0]) / 3.7)
+    plain = WoTELossConfig(bev_class_weights=weights)
+    assert decode_bev(fitted, plain).item() == 1
+    assert decode_bev(fitted, replace(plain, bev_decode_tau=1.0)).item() == 0
+    assert decode_bev(fitted, replace(plain, bev_decode_tau=0.5)).item() == 1  # 3 / sqrt(10) > 0.7
+
+    # classes on dim -3 of any batch shape (S, K, L, H, W); tau = 0 is the argmax
+    lg = torch.randn(2, 3, 4, 5, 6)
+    cfg = WoTELossConfig(bev_class_weights=(1.0, 2.0, 5.0, 20.0), bev_decode_tau=0.5)
+    shift = 0.5 * torch.tensor([1.0, 2.0, 5.0, 20.0]).log()[:, None, None]
+    assert torch.equal(decode_bev(lg, cfg), (lg - shift).argmax(2))
+    assert torch.equal(decode_bev(lg, replace(cfg, bev_decode_tau=0.0)), lg.argmax(2))
+    assert torch.equal(decode_bev(lg[0, 0], cfg), (lg[0, 0] - shift).argmax(0))
+
+
+def test_decode_tau_needs_positive_class_weights():
+    with pytest.raises(ValueError, match="needs loss.bev_class_weights"):
+        WoTELossConfig(bev_decode_tau=0.5)
+    with pytest.raises(ValueError, match="must be > 0"):
+        WoTELossConfig(bev_class_weights=(1.0, 0.0))
 
 
 def test_soft_dice_hand_computed_and_charges_over_painting():

@@ -44,6 +44,19 @@ def test_resume_with_another_seed_or_optimiser_is_refused(tmp_path):
     assert torch.load(tmp_path / "run" / "last.ckpt", weights_only=True)["epoch"] == 1
 
 
+def test_resume_may_change_how_the_maps_are_drawn(tmp_path):
+    cfg = _mlp(tmp_path)
+    cfg = replace(cfg, loss=replace(cfg.loss, bev_class_weights=(1.0,) * 7 + (5.0,)))
+    train(cfg, tmp_path / "run")
+    more = replace(
+        cfg,
+        trainer=replace(cfg.trainer, max_epochs=2),
+        loss=replace(cfg.loss, bev_decode_tau=0.5),  # the decision, not a loss
+    )
+    with pytest.warns(UserWarning, match="loss.bev_decode_tau"):
+        train(more, tmp_path / "run")
+
+
 def test_resume_on_other_data_at_the_same_path_is_refused(tmp_path):
     cfg = _mlp(tmp_path)
     train(cfg, tmp_path / "run")

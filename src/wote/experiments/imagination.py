@@ -10,7 +10,8 @@ from the log), at the world model's times (2 s and 4 s):
 * ``<model>/random_anchors``: ``num_random`` anchors drawn per scene (seeded by the scene's
   position), i.e. the refined proposals of those anchors, the ones the agent scores.
 
-Models: ``wote`` (the learned world model: argmax of its decoded future BEV logits) and
+Models: ``wote`` (the learned world model: its future BEV logits drawn by
+:func:`wote.model.losses.decode_bev`, the argmax shifted by ``loss.bev_decode_tau``) and
 ``wote_analytic`` (the raster the analytic world model is fed: the map, a constant-velocity
 forecast of the objects seen in the past frames and the simulated ego box,
 :mod:`wote.features.analytic`). The IoU of a class pools its pixels over all scenes and proposals
@@ -47,6 +48,7 @@ from wote.features.analytic import (
 )
 from wote.features.bev import BevClass, BevConfig, bev_semantic_map, future_bev_maps
 from wote.labels.future_flow import future_flow
+from wote.model.losses import decode_bev
 from wote.scoring.score import simulate_plans
 from wote.training.config import future_times
 
@@ -154,13 +156,13 @@ def flow_pixels_of(scene: Scene, future: np.ndarray, motion: str, bev: BevConfig
 
 
 @torch.no_grad()
-def proposals_and_predictions(
+def proposals_and_logits(
     agent: LearnedAgent, scene: Scene, anchor_index: np.ndarray | None
-) -> tuple[np.ndarray, np.ndarray | None, int, np.ndarray | None]:
+) -> tuple[np.ndarray, torch.Tensor | None, int, np.ndarray | None]:
     """The evaluated trajectories ``(S, T, 3)`` of the chosen proposal (first) and of the
-    anchors ``anchor_index`` ``(R,)``, the learned world model's decoded futures ``(S, K, H, W)``
-    (None for the analytic agent), the chosen anchor's index and the fine path's flow
-    ``(S, K, 2, H, W)`` in pixels (None without one)."""
+    anchors ``anchor_index`` ``(R,)``, the learned world model's future BEV logits
+    ``(S, K, L, H, W)`` (None for the analytic agent), the chosen anchor's index and the fine
+    path's flow ``(S, K, 2, H, W)`` in pixels (None without one)."""
     out = agent.run([observe(scene)])
     chosen = int(out.anchor_index[0, out.chosen_index[0]])
     picked = [chosen, *([] if anchor_index is None else anchor_index.tolist())]
@@ -169,8 +171,19 @@ def proposals_and_predictions(
     if agent.config.agent != "wote":
         return evaluated, None, chosen, None
     out = agent.run([observe(scene)], {"sampled_index": position[None]}, return_bev=True)
-    decoded = out.future_bev_logits[0].argmax(2).cpu().numpy().astype(np.uint8)
     flow = None if out.future_flow is None else out.future_flow[0].float().cpu().numpy()
+    return evaluated, out.future_bev_logits[0], chosen, flow
+
+
+def proposals_and_predictions(
+    agent: LearnedAgent, scene: Scene, anchor_index: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray | None, int, np.ndarray | None]:
+    """:func:`proposals_and_logits` with the logits drawn as maps ``(S, K, H, W)`` uint8
+    (:func:`wote.model.losses.decode_bev`, the agent's ``loss.bev_decode_tau``)."""
+    evaluated, logits, chosen, flow = proposals_and_logits(agent, scene, anchor_index)
+    if logits is None:
+        return evaluated, None, chosen, flow
+    decoded = decode_bev(logits, agent.config.loss).cpu().numpy().astype(np.uint8)
     return evaluated, decoded, chosen, flow
 
 

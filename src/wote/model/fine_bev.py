@@ -50,8 +50,9 @@ tensor operations that move a map, :func:`warp`, :func:`splat` and the residual'
   scored vehicle IoU 0.29 at 2 s against 0.44 for the moved map itself. A pixel nothing lands on
   adds the same to every class, so the head alone decides there. Measured, it did not help:
   vehicles 0.25 (raster) and 0.16 (LiDAR) at 2 s against 0.29 and 0.18 without it, and the
-  LiDAR run's ego fell from 0.83 to 0.66 (``benchmarks/RESULTS.md``); with eps = 0.01 the
-  prior nearly vetoes what the moved map lacks, the future ego box included.
+  LiDAR run's ego fell from 0.83 to 0.66 by the argmax; drawn with ``loss.bev_decode_tau = 0.5``
+  (:func:`wote.model.losses.decode_bev`) it is 0.88, level with the run without the residual
+  (``benchmarks/RESULTS.md``).
 - ``margin_px`` (forward motion only): the fine map covers the target grid plus that many of its
   pixels on the x_min, x_max, y_min, y_max sides, so that a car off the target that moves onto it
   by a future time is on the map to be moved; the moved map is cropped to the target. The token

@@ -22,6 +22,10 @@ apply, wote_spec.md §8):
   target as much as a target pixel missed, and weighs each class equally without a weight
   (issue 13, item 3).
 
+:func:`decode_bev` (not a loss) draws a map from the BEV logits: the argmax after
+``bev_decode_tau`` x log(class weight) is taken off, so that the decision does not keep the class
+weights' shift towards the rare classes (issue 13, item 3; measured in ``benchmarks/RESULTS.md``).
+
 Fixes of the authors' loss code (wote_spec.md §8, §12.1):
 1. the imitation CE uses log_softmax of the logits; the authors softmax, clamp to [1e-6, 1 - 1e-6]
    and take the log, which kills the gradient of confident predictions;
@@ -69,6 +73,18 @@ class WoTELossConfig:
     # map (0: the flow is free off the agents, e.g. smooth around a moving car)
     future_flow_weight: float = 0.0
     future_flow_map_weight: float = 1.0
+    # not a loss: the decision that draws a map from the BEV logits (:func:`decode_bev`), the
+    # argmax of logits - bev_decode_tau x log(bev_class_weights); 0 is the plain argmax
+    bev_decode_tau: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.bev_decode_tau and not self.bev_class_weights:
+            raise ValueError(
+                f"loss.bev_decode_tau={self.bev_decode_tau} shifts the decision by the class "
+                "weights: needs loss.bev_class_weights"
+            )
+        if any(w <= 0 for w in self.bev_class_weights):
+            raise ValueError(f"loss.bev_class_weights: {self.bev_class_weights} must be > 0")
 
 
 def focal_loss(
@@ -93,6 +109,23 @@ def focal_loss(
         )
     w = logits.new_tensor(class_weights)[target.squeeze(1)]  # (B, H, W)
     return (w * loss).sum() / w.sum().clamp_min(1e-12)
+
+
+def decode_bev(logits: Tensor, cfg: WoTELossConfig, dim: int = -3) -> Tensor:
+    """BEV logits (..., L, H, W) (classes on ``dim``) -> the drawn map (..., H, W) long: the
+    argmax of ``logits - cfg.bev_decode_tau * log(cfg.bev_class_weights)``.
+
+    A class weight w_c on the pixel loss moves a pixel's optimum from p_c to about
+    w_c p_c / sum_k w_k p_k, so the plain argmax paints a rare, up-weighted class wherever it is
+    a fair possibility: blobs around an uncertain car. tau = 1 undoes the weights (the decision
+    for pixel accuracy; the logit adjustment of Menon et al., 2021); between 0 and 1 it trades
+    the class's misses against its false pixels, which is what its IoU weighs."""
+    if not cfg.bev_decode_tau:
+        return logits.argmax(dim)
+    shape = [1] * logits.ndim
+    shape[dim] = -1
+    shift = logits.new_tensor(cfg.bev_class_weights).log().reshape(shape)
+    return (logits - cfg.bev_decode_tau * shift).argmax(dim)
 
 
 def soft_dice_loss(logits: Tensor, target: Tensor, eps: float = 1.0) -> Tensor:

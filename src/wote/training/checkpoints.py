@@ -44,8 +44,9 @@ def _differences(a, b, prefix: str = "") -> list[str]:
     return [] if a == b else [prefix.rstrip(".")]
 
 
-# Fields a resumed run may change: where things are, how fast or how long it runs. Any other
-# change (seed, model, loss, optimiser, what the data is made of, batch size) is another run.
+# Fields a resumed run may change: where things are, how fast or how long it runs, how its maps
+# are drawn. Any other change (seed, model, loss, optimiser, what the data is made of, batch
+# size) is another run.
 RESUMABLE_CHANGES = (
     "data.dataset",  # the datasets' contents are compared instead (trainer.check_data_identity)
     "data.val_dataset",
@@ -64,6 +65,7 @@ RESUMABLE_CHANGES = (
     "trainer.val_every_n_epochs",
     "trainer.log_every_n_steps",
     "trainer.progress",
+    "loss.bev_decode_tau",  # how the maps are drawn, not what is learned
 )
 
 

@@ -2,12 +2,12 @@
 
 :func:`plot_imagination`: a test scene with the given plans drawn over it, and for WoTE's chosen
 proposal, at each world-model time, three BEV maps side by side: what the learned world model
-imagines (argmax of its decoded future BEV), what the analytic world model is fed (the map, a
-constant-velocity forecast of the observed objects, the simulated ego box), and the BEV of the
-proposal's simulated rollout (the target: ego by LQR + bicycle, objects from the log). With a
-fine-path flow, arrows show it on the imagined panel and the logged motion on the simulated one
-(:mod:`wote.labels.future_flow`): from each future vehicle pixel to where it was at t0 (a
-backward flow), or from each current vehicle pixel to where it goes (a forward one).
+imagines (its decoded future BEV, :func:`wote.model.losses.decode_bev`), what the analytic world
+model is fed (the map, a constant-velocity forecast of the observed objects, the simulated ego
+box), and the BEV of the proposal's simulated rollout (the target: ego by LQR + bicycle, objects
+from the log). With a fine-path flow, arrows show it on the imagined panel and the logged motion
+on the simulated one (:mod:`wote.labels.future_flow`): from each future vehicle pixel to where it
+was at t0 (a backward flow), or from each current vehicle pixel to where it goes (a forward one).
 """
 
 from __future__ import annotations

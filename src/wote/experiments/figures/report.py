@@ -4,8 +4,9 @@
 * ``proposals_<k>.png`` (paper Fig. 5): a test scene with WoTE's refined proposals coloured by
   their predicted final reward (Eq. 4), the chosen one in red and TransFuser's plan dashed;
 * ``future_bev_<k>.png``: for the chosen trajectory, the world model's decoded future BEV maps
-  (argmax of the future BEV logits) beside the maps rendered from the *simulated* rollout of that
-  trajectory (:func:`wote.features.bev.future_bev_maps`), and the current BEV (decoded vs target);
+  (:func:`wote.model.losses.decode_bev` of the future BEV logits) beside the maps rendered from
+  the *simulated* rollout of that trajectory (:func:`wote.features.bev.future_bev_maps`), and the
+  current BEV (decoded vs target);
 * ``imagination.png``: WoTE's chosen proposal on one scene, its imagined future BEV beside the
   analytic world model's input and the simulated future (with ``world_model.json``'s IoU table);
 * the training curves of every run (``train/<agent>/curves.png``, linked, not copied).
@@ -35,6 +36,7 @@ from wote.experiments.figures.drive import closed_loop_section
 from wote.experiments.figures.imagination import iou_table_lines, plot_imagination
 from wote.experiments.figures.viz import plot_bev, plot_scene
 from wote.features.bev import bev_semantic_map, future_bev_maps
+from wote.model.losses import decode_bev
 from wote.scoring.score import simulate_plans
 from wote.training.config import future_times
 
@@ -127,11 +129,11 @@ def plot_future_bev(scene: Scene, out, config, path: Path) -> None:
     chosen = out.trajectory[0].double().cpu().numpy()[None]
     states = simulate_plans(scene, Trajectory(chosen, PLAN_DT_S), config.data.scoring.sim)
     simulated = future_bev_maps(scene, states, times, bev_cfg)[0]  # (K, H, W)
-    predicted = out.future_bev_logits[0, 0].argmax(1).cpu().numpy()  # (K, H, W)
+    predicted = decode_bev(out.future_bev_logits[0, 0], config.loss).cpu().numpy()  # (K, H, W)
     rows = [
         (
             "t = 0 s",
-            out.bev_logits[0].argmax(0).cpu().numpy(),
+            decode_bev(out.bev_logits[0], config.loss).cpu().numpy(),
             bev_semantic_map(scene, None, None, bev_cfg),
         )
     ]

@@ -1,0 +1,196 @@
+"""The decision that draws the imagined BEV, swept: per-class IoU of a WoTE checkpoint's decoded
+futures against the simulated ones for several ``loss.bev_decode_tau`` at once (issue 13,
+item 3), with each one's paired difference to the plain argmax (tau = 0).
+
+A class weight w_c on the BEV loss moves a pixel's optimum from p_c to about w_c p_c / sum, so the
+plain argmax paints a rare, up-weighted class wherever it is a fair possibility;
+:func:`wote.model.losses.decode_bev` subtracts tau x log(w_c) first (tau = 1 undoes the weights).
+The model runs once a scene and every tau reads the same logits, so the differences are paired by
+construction. Proposals: the selected one and 4 random anchors a scene, as in ``world_model.json``
+(:func:`wote.experiments.imagination.world_model_iou`); the analytic raster of the same proposals
+is the bar, and each tau's difference to it (selected proposal) is printed too. The interval of a
+difference is a percentile bootstrap over scenes (the IoU pools pixels, so a resample sums the
+scenes' intersections and unions). ``--out J.json`` also writes ``J.npz``: the per-scene counts
+(``learned (tau, scene, set, 2, class, time)``, ``analytic (scene, set, 2, class, time)``;
+intersection, union), for pooling runs.
+
+    python benchmarks/decode_tau.py --checkpoint OUT/best.ckpt --data runs/benchmark/data/val \\
+        --tau 0 0.25 0.5 0.75 1 --out tau.json --plot tau.png [--set KEY=VALUE ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import warnings
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from wote.core.io import write_bytes_atomic, write_json_atomic
+from wote.data.dataset import iter_scenes
+from wote.evaluation.learned import load_agent
+from wote.experiments.imagination import (
+    CLASSES,
+    analytic_futures,
+    proposals_and_logits,
+    simulated_futures,
+)
+from wote.model.fine_bev import zero_flow
+from wote.model.losses import decode_bev
+from wote.training.config import future_times
+
+SETS = ("selected", "random_anchors")
+
+
+def counts(predicted: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Labels ``(S, K, H, W)`` -> intersections and unions ``(2, C, K)`` of the ``CLASSES``."""
+    out = np.zeros((2, len(CLASSES), predicted.shape[1]))
+    for i, label in enumerate(CLASSES.values()):
+        p, t = predicted == label, target == label
+        out[0, i], out[1, i] = (p & t).sum(axis=(0, 2, 3)), (p | t).sum(axis=(0, 2, 3))
+    return out
+
+
+def pooled_iou(c: np.ndarray) -> np.ndarray:
+    """Per-scene counts ``(..., N, 2, C, K)`` -> pooled IoU ``(..., C, K)`` (NaN: class absent)."""
+    inter, union = c[..., 0, :, :].sum(-3), c[..., 1, :, :].sum(-3)
+    return np.where(union > 0, inter / np.maximum(union, 1), np.nan)
+
+
+def paired_interval(
+    a: np.ndarray, b: np.ndarray, resamples: int = 10_000, seed: int = 0, level: float = 0.95
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-scene counts ``(N, 2, C, K)`` of two decisions -> pooled IoU difference a - b
+    ``(C, K)`` and its percentile bootstrap interval over scenes (low, high)."""
+    idx = np.random.default_rng(seed).integers(0, len(a), (resamples, len(a)))
+    diff = pooled_iou(a[idx]) - pooled_iou(b[idx])  # (R, C, K)
+    tail = 100 * (1 - level) / 2
+    with warnings.catch_warnings():  # a class absent from the scenes: NaN, not a warning
+        warnings.simplefilter("ignore", RuntimeWarning)
+        low, high = np.nanpercentile(diff, [tail, 100 - tail], axis=0)
+    return pooled_iou(a) - pooled_iou(b), low, high
+
+
+def cell(v: float) -> str:
+    return "-" if np.isnan(v) else f"{v:.2f}"
+
+
+def plot(taus: list[float], iou: np.ndarray, bar: np.ndarray, times, path: Path) -> None:
+    """IoU of the selected proposals against tau, one panel per class, 2 s and 4 s."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    names = [n for n in CLASSES if n != "pedestrian" or np.isfinite(iou[:, 0, 1]).any()]
+    fig = Figure(figsize=(3.2 * len(names), 3.0))
+    FigureCanvasAgg(fig)
+    for j, name in enumerate(names):
+        ax, c = fig.add_subplot(1, len(names), j + 1), list(CLASSES).index(name)
+        for k, t in enumerate(times):
+            line = ax.plot(taus, iou[:, 0, c, k], "o-", label=f"learned {t:g} s")[0]
+            ax.axhline(bar[0, c, k], ls="--", color=line.get_color(), label=f"analytic {t:g} s")
+        ax.set(title=name, xlabel="bev_decode_tau", ylim=(0, 1.02))
+        if j == 0:
+            ax.set_ylabel("IoU, selected proposal")
+            ax.legend(fontsize=7)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    write_bytes_atomic(path, buf.getvalue())
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--checkpoint", type=Path, required=True)
+    parser.add_argument("--data", type=Path, required=True)
+    parser.add_argument("--tau", type=float, nargs="+", default=[0.0, 0.25, 0.5, 0.75, 1.0])
+    parser.add_argument("--scenes", type=int, default=0, help="first N scenes (0 = all)")
+    parser.add_argument("--zero-flow", action="store_true", help="the flow prior alone")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    parser.add_argument("--out", type=Path, help="write the numbers as JSON here")
+    parser.add_argument("--plot", type=Path, help="IoU against tau, as a figure")
+    parser.add_argument("--seed", type=int, default=0, help="the random anchors' draw")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    taus = sorted({0.0, *args.tau})
+    agent = load_agent(args.checkpoint, overrides=tuple(args.set))
+    if agent.config.agent != "wote":
+        parser.error(f"{args.checkpoint}: agent {agent.config.agent!r} decodes no futures")
+    if any(taus) and not agent.config.loss.bev_class_weights:
+        parser.error(f"{args.checkpoint}: trained without loss.bev_class_weights, tau is moot")
+    if args.zero_flow and not zero_flow(agent.module.model):
+        parser.error(f"--zero-flow: {args.checkpoint} has no bev_decoder.fine flow head")
+    decisions = [replace(agent.config.loss, bev_decode_tau=t) for t in taus]
+    scenes = [s for _, s, _, _ in iter_scenes(args.data)]
+    scenes = scenes[: args.scenes] if args.scenes else scenes
+    times, n_anchors = future_times(agent.config), agent.module.model.anchors.shape[0]
+    # per tau, scene, proposal set: (2, C, K) intersections and unions; the analytic bar
+    learned = np.zeros((len(taus), len(scenes), len(SETS), 2, len(CLASSES), len(times)))
+    bar = np.zeros((len(scenes), len(SETS), 2, len(CLASSES), len(times)))
+    for i, scene in enumerate(tqdm(scenes, desc="scenes", unit="scene")):
+        draw = np.random.default_rng([args.seed, i]).choice(n_anchors, 4, replace=False)
+        evaluated, logits, _, _ = proposals_and_logits(agent, scene, draw)
+        target, analytic = (
+            simulated_futures(scene, evaluated, agent),
+            analytic_futures(scene, evaluated, agent),
+        )
+        for s, part in enumerate((slice(0, 1), slice(1, None))):
+            bar[i, s] = counts(analytic[part], target[part])
+            for j, decision in enumerate(decisions):
+                drawn = decode_bev(logits[part], decision).cpu().numpy()
+                learned[j, i, s] = counts(drawn, target[part])
+    iou = pooled_iou(learned.transpose(0, 2, 1, 3, 4, 5))  # (tau, set, C, K)
+    bar_iou = pooled_iou(bar.transpose(1, 0, 2, 3, 4))  # (set, C, K)
+    cols = [f"{c} {t:g}s" for c in CLASSES for t in times]
+    print(f"{len(scenes)} scenes, {args.checkpoint}")
+    print("| decision | " + " | ".join(cols) + " |\n|---|" + "---|" * len(cols))
+    for j, tau in enumerate(taus):
+        print(f"| tau {tau:g} | " + " | ".join(map(cell, iou[j, 0].ravel())) + " |")
+    print("| analytic | " + " | ".join(map(cell, bar_iou[0].ravel())) + " |")
+    result: dict = {"taus": taus, "scenes": len(scenes), "checkpoint": str(args.checkpoint)}
+    result["analytic"] = {s: bar_iou[k].tolist() for k, s in enumerate(SETS)}
+    result["iou"], result["difference_to_argmax"], result["difference_to_analytic"] = {}, {}, {}
+    for j, tau in enumerate(taus):
+        result["iou"][f"{tau:g}"] = {s: iou[j, k].tolist() for k, s in enumerate(SETS)}
+        mean, low, high = paired_interval(learned[j, :, 0], bar[:, 0])
+        result["difference_to_analytic"][f"{tau:g}"] = {
+            "mean": mean.tolist(),
+            "low": low.tolist(),
+            "high": high.tolist(),
+        }
+        v = list(CLASSES).index("vehicle")
+        cells = [
+            f"{t:g}s {mean[v, b]:+.3f} [{low[v, b]:+.3f}, {high[v, b]:+.3f}]"
+            for b, t in enumerate(times)
+        ]
+        print(f"tau {tau:g} - analytic, vehicle, selected: " + "; ".join(cells))
+        if not tau:
+            continue
+        diffs = {}
+        for k, s in enumerate(SETS):
+            mean, low, high = paired_interval(learned[j, :, k], learned[0, :, k])
+            diffs[s] = {"mean": mean.tolist(), "low": low.tolist(), "high": high.tolist()}
+            if s == "selected":
+                cells = [
+                    f"{c} {t:g}s {mean[a, b]:+.2f} [{low[a, b]:+.2f}, {high[a, b]:+.2f}]"
+                    for a, c in enumerate(CLASSES)
+                    for b, t in enumerate(times)
+                    if c in ("vehicle", "ego")
+                ]
+                print(f"tau {tau:g} - argmax, selected (95% scene bootstrap): " + "; ".join(cells))
+        result["difference_to_argmax"][f"{tau:g}"] = diffs
+    result["layout"] = "iou[tau][set]: (class, time) over classes " + ", ".join(CLASSES)
+    if args.out:  # and the per-scene counts beside it, for pooling several runs
+        write_json_atomic(args.out, result)
+        buf = io.BytesIO()
+        np.savez_compressed(buf, learned=learned, analytic=bar, taus=np.array(taus))
+        write_bytes_atomic(args.out.with_suffix(".npz"), buf.getvalue())
+    if args.plot:
+        plot(taus, iou, bar_iou, times, args.plot)
+
+
+if __name__ == "__main__":
+    main()
