@@ -12,16 +12,21 @@ is the bar, and each tau's difference to it (selected proposal) is printed too. 
 difference is a percentile bootstrap over scenes (the IoU pools pixels, so a resample sums the
 scenes' intersections and unions). ``--out J.json`` also writes ``J.npz``: the per-scene counts
 (``learned (tau, scene, set, 2, class, time)``, ``analytic (scene, set, 2, class, time)``;
-intersection, union), for pooling runs.
+intersection, union; ``taus``, ``times``, ``tokens``), and ``--pool J1.npz J2.npz ...``
+prints and writes (``--out``) the same table and differences over the scenes of those runs
+together. On a generated split (its ``index.json`` names each scene's family) the vehicles' IoU
+is also printed per family.
 
     python benchmarks/decode_tau.py --checkpoint OUT/best.ckpt --data runs/benchmark/data/val \\
         --tau 0 0.25 0.5 0.75 1 --out tau.json --plot tau.png [--set KEY=VALUE ...]
+    python benchmarks/decode_tau.py --pool seed101/tau.npz seed102/tau.npz
 """
 
 from __future__ import annotations
 
 import argparse
 import io
+import json
 import warnings
 from dataclasses import replace
 from pathlib import Path
@@ -75,6 +80,21 @@ def paired_interval(
     return pooled_iou(a) - pooled_iou(b), low, high
 
 
+def family_lines(
+    learned: np.ndarray, taus: list[float], families: list[str], times, cls: str = "vehicle"
+) -> list[str]:
+    """Per-scene counts ``(tau, N, set, 2, C, K)`` and each scene's family -> a markdown table of
+    the selected proposal's pooled ``cls`` IoU per family (rows) and tau (columns)."""
+    c = list(CLASSES).index(cls)
+    head = [f"tau {t:g} {k:g}s" for t in taus for k in times]
+    lines = [f"| {cls}, family (scenes) | " + " | ".join(head) + " |", "|---|" + "---|" * len(head)]
+    for fam in sorted(set(families)):
+        rows = np.array([f == fam for f in families])
+        iou = pooled_iou(learned[:, rows, 0])[:, c]  # (tau, K)
+        lines.append(f"| {fam} ({rows.sum()}) | " + " | ".join(map(cell, iou.ravel())) + " |")
+    return lines
+
+
 def cell(v: float) -> str:
     return "-" if np.isnan(v) else f"{v:.2f}"
 
@@ -102,10 +122,97 @@ def plot(taus: list[float], iou: np.ndarray, bar: np.ndarray, times, path: Path)
     write_bytes_atomic(path, buf.getvalue())
 
 
+def measure(agent, scenes: list, taus: list[float], seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Per-scene counts ``(tau, N, set, 2, C, K)`` of the learned futures drawn with each tau and
+    ``(N, set, 2, C, K)`` of the analytic raster of the same proposals."""
+    decisions = [replace(agent.config.loss, bev_decode_tau=t) for t in taus]
+    times, n_anchors = future_times(agent.config), agent.module.model.anchors.shape[0]
+    learned = np.zeros((len(taus), len(scenes), len(SETS), 2, len(CLASSES), len(times)))
+    bar = np.zeros((len(scenes), len(SETS), 2, len(CLASSES), len(times)))
+    for i, scene in enumerate(tqdm(scenes, desc="scenes", unit="scene")):
+        draw = np.random.default_rng([seed, i]).choice(n_anchors, 4, replace=False)
+        evaluated, logits, _, _ = proposals_and_logits(agent, scene, draw)
+        target = simulated_futures(scene, evaluated, agent)
+        analytic = analytic_futures(scene, evaluated, agent)
+        for s, part in enumerate((slice(0, 1), slice(1, None))):
+            bar[i, s] = counts(analytic[part], target[part])
+            for j, decision in enumerate(decisions):
+                drawn = decode_bev(logits[part], decision).cpu().numpy()
+                learned[j, i, s] = counts(drawn, target[part])
+    return learned, bar
+
+
+def interval(mean: np.ndarray, low: np.ndarray, high: np.ndarray) -> dict:
+    return {"mean": mean.tolist(), "low": low.tolist(), "high": high.tolist()}
+
+
+def summarise(
+    learned: np.ndarray, bar: np.ndarray, taus: list[float], times
+) -> tuple[dict, list[str]]:
+    """The pooled IoU per tau, each tau's paired difference to the argmax and to the analytic
+    raster -> (the JSON's content, the printed lines)."""
+    iou = pooled_iou(learned.transpose(0, 2, 1, 3, 4, 5))  # (tau, set, C, K)
+    bar_iou = pooled_iou(bar.transpose(1, 0, 2, 3, 4))  # (set, C, K)
+    cols = [f"{c} {t:g}s" for c in CLASSES for t in times]
+    lines = ["| decision | " + " | ".join(cols) + " |", "|---|" + "---|" * len(cols)]
+    lines += [
+        f"| tau {t:g} | " + " | ".join(map(cell, iou[j, 0].ravel())) + " |"
+        for j, t in enumerate(taus)
+    ]
+    lines.append("| analytic | " + " | ".join(map(cell, bar_iou[0].ravel())) + " |")
+    result: dict = {"taus": taus, "scenes": learned.shape[1]}
+    result["analytic"] = {s: bar_iou[k].tolist() for k, s in enumerate(SETS)}
+    result["iou"], result["difference_to_argmax"], result["difference_to_analytic"] = {}, {}, {}
+    v = list(CLASSES).index("vehicle")
+    for j, tau in enumerate(taus):
+        key = f"{tau:g}"
+        result["iou"][key] = {s: iou[j, k].tolist() for k, s in enumerate(SETS)}
+        mean, low, high = paired_interval(learned[j, :, 0], bar[:, 0])
+        result["difference_to_analytic"][key] = interval(mean, low, high)
+        cells = [
+            f"{t:g}s {mean[v, b]:+.3f} [{low[v, b]:+.3f}, {high[v, b]:+.3f}]"
+            for b, t in enumerate(times)
+        ]
+        lines.append(f"tau {tau:g} - analytic, vehicle, selected: " + "; ".join(cells))
+        if not tau:
+            continue
+        diffs = {
+            s: interval(*paired_interval(learned[j, :, k], learned[0, :, k]))
+            for k, s in enumerate(SETS)
+        }
+        result["difference_to_argmax"][key] = diffs
+        mean, low, high = (np.array(diffs["selected"][f]) for f in ("mean", "low", "high"))
+        cells = [
+            f"{c} {t:g}s {mean[a, b]:+.2f} [{low[a, b]:+.2f}, {high[a, b]:+.2f}]"
+            for a, c in enumerate(CLASSES)
+            for b, t in enumerate(times)
+            if c in ("vehicle", "ego")
+        ]
+        lines.append(f"tau {tau:g} - argmax, selected (95% scene bootstrap): " + "; ".join(cells))
+    result["layout"] = "iou[tau][set]: (class, time) over classes " + ", ".join(CLASSES)
+    return result, lines
+
+
+def read_counts(paths: list[Path]) -> tuple[np.ndarray, np.ndarray, list[float], tuple]:
+    """``--pool``: the per-scene counts of several ``--out`` runs (the same taus), scenes of
+    all runs together."""
+    runs = [np.load(p) for p in paths]
+    for p, z in zip(paths, runs):
+        missing = {"learned", "analytic", "taus", "times"} - set(z.files)
+        if missing:
+            raise SystemExit(f"{p}: field(s) {sorted(missing)} missing (not a decode_tau.py --out)")
+        if z["taus"].tolist() != runs[0]["taus"].tolist():
+            raise SystemExit(f"{p}: taus {z['taus'].tolist()} differ from {paths[0]}'s")
+    learned = np.concatenate([z["learned"] for z in runs], axis=1)
+    bar = np.concatenate([z["analytic"] for z in runs], axis=0)
+    return learned, bar, runs[0]["taus"].tolist(), tuple(runs[0]["times"].tolist())
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--checkpoint", type=Path, required=True)
-    parser.add_argument("--data", type=Path, required=True)
+    parser.add_argument("--checkpoint", type=Path)
+    parser.add_argument("--data", type=Path)
+    parser.add_argument("--pool", type=Path, nargs="+", help="J.npz files of --out runs to pool")
     parser.add_argument("--tau", type=float, nargs="+", default=[0.0, 0.25, 0.5, 0.75, 1.0])
     parser.add_argument("--scenes", type=int, default=0, help="first N scenes (0 = all)")
     parser.add_argument("--zero-flow", action="store_true", help="the flow prior alone")
@@ -114,6 +221,16 @@ def main() -> None:
     parser.add_argument("--plot", type=Path, help="IoU against tau, as a figure")
     parser.add_argument("--seed", type=int, default=0, help="the random anchors' draw")
     args = parser.parse_args()
+    if args.pool:
+        learned, bar, taus, times = read_counts(args.pool)
+        result, lines = summarise(learned, bar, taus, times)
+        print(f"{learned.shape[1]} scenes pooled from {len(args.pool)} runs")
+        print("\n".join(lines))
+        if args.out:
+            write_json_atomic(args.out, {**result, "pooled": [str(p) for p in args.pool]})
+        return
+    if not (args.checkpoint and args.data):
+        parser.error("give --checkpoint and --data (or --pool)")
     torch.set_num_threads(1)
     taus = sorted({0.0, *args.tau})
     agent = load_agent(args.checkpoint, overrides=tuple(args.set))
@@ -123,73 +240,35 @@ def main() -> None:
         parser.error(f"{args.checkpoint}: trained without loss.bev_class_weights, tau is moot")
     if args.zero_flow and not zero_flow(agent.module.model):
         parser.error(f"--zero-flow: {args.checkpoint} has no bev_decoder.fine flow head")
-    decisions = [replace(agent.config.loss, bev_decode_tau=t) for t in taus]
-    scenes = [s for _, s, _, _ in iter_scenes(args.data)]
-    scenes = scenes[: args.scenes] if args.scenes else scenes
-    times, n_anchors = future_times(agent.config), agent.module.model.anchors.shape[0]
-    # per tau, scene, proposal set: (2, C, K) intersections and unions; the analytic bar
-    learned = np.zeros((len(taus), len(scenes), len(SETS), 2, len(CLASSES), len(times)))
-    bar = np.zeros((len(scenes), len(SETS), 2, len(CLASSES), len(times)))
-    for i, scene in enumerate(tqdm(scenes, desc="scenes", unit="scene")):
-        draw = np.random.default_rng([args.seed, i]).choice(n_anchors, 4, replace=False)
-        evaluated, logits, _, _ = proposals_and_logits(agent, scene, draw)
-        target, analytic = (
-            simulated_futures(scene, evaluated, agent),
-            analytic_futures(scene, evaluated, agent),
-        )
-        for s, part in enumerate((slice(0, 1), slice(1, None))):
-            bar[i, s] = counts(analytic[part], target[part])
-            for j, decision in enumerate(decisions):
-                drawn = decode_bev(logits[part], decision).cpu().numpy()
-                learned[j, i, s] = counts(drawn, target[part])
-    iou = pooled_iou(learned.transpose(0, 2, 1, 3, 4, 5))  # (tau, set, C, K)
-    bar_iou = pooled_iou(bar.transpose(1, 0, 2, 3, 4))  # (set, C, K)
-    cols = [f"{c} {t:g}s" for c in CLASSES for t in times]
+    items = [(t, s) for t, s, _, _ in iter_scenes(args.data)]
+    items = items[: args.scenes] if args.scenes else items
+    tokens, scenes = [t for t, _ in items], [s for _, s in items]
+    times = future_times(agent.config)
+    learned, bar = measure(agent, scenes, taus, args.seed)
+    result, lines = summarise(learned, bar, taus, times)
     print(f"{len(scenes)} scenes, {args.checkpoint}")
-    print("| decision | " + " | ".join(cols) + " |\n|---|" + "---|" * len(cols))
-    for j, tau in enumerate(taus):
-        print(f"| tau {tau:g} | " + " | ".join(map(cell, iou[j, 0].ravel())) + " |")
-    print("| analytic | " + " | ".join(map(cell, bar_iou[0].ravel())) + " |")
-    result: dict = {"taus": taus, "scenes": len(scenes), "checkpoint": str(args.checkpoint)}
-    result["analytic"] = {s: bar_iou[k].tolist() for k, s in enumerate(SETS)}
-    result["iou"], result["difference_to_argmax"], result["difference_to_analytic"] = {}, {}, {}
-    for j, tau in enumerate(taus):
-        result["iou"][f"{tau:g}"] = {s: iou[j, k].tolist() for k, s in enumerate(SETS)}
-        mean, low, high = paired_interval(learned[j, :, 0], bar[:, 0])
-        result["difference_to_analytic"][f"{tau:g}"] = {
-            "mean": mean.tolist(),
-            "low": low.tolist(),
-            "high": high.tolist(),
-        }
-        v = list(CLASSES).index("vehicle")
-        cells = [
-            f"{t:g}s {mean[v, b]:+.3f} [{low[v, b]:+.3f}, {high[v, b]:+.3f}]"
-            for b, t in enumerate(times)
-        ]
-        print(f"tau {tau:g} - analytic, vehicle, selected: " + "; ".join(cells))
-        if not tau:
-            continue
-        diffs = {}
-        for k, s in enumerate(SETS):
-            mean, low, high = paired_interval(learned[j, :, k], learned[0, :, k])
-            diffs[s] = {"mean": mean.tolist(), "low": low.tolist(), "high": high.tolist()}
-            if s == "selected":
-                cells = [
-                    f"{c} {t:g}s {mean[a, b]:+.2f} [{low[a, b]:+.2f}, {high[a, b]:+.2f}]"
-                    for a, c in enumerate(CLASSES)
-                    for b, t in enumerate(times)
-                    if c in ("vehicle", "ego")
-                ]
-                print(f"tau {tau:g} - argmax, selected (95% scene bootstrap): " + "; ".join(cells))
-        result["difference_to_argmax"][f"{tau:g}"] = diffs
-    result["layout"] = "iou[tau][set]: (class, time) over classes " + ", ".join(CLASSES)
+    print("\n".join(lines))
+    index = args.data / "index.json"
+    if index.exists():  # generated splits name each scene's family
+        family = {s["token"]: s["family"] for s in json.loads(index.read_text()).get("scenes", [])}
+        if family:
+            names = [family.get(t, "?") for t in tokens]
+            print("\n".join(family_lines(learned, taus, names, times)))
     if args.out:  # and the per-scene counts beside it, for pooling several runs
-        write_json_atomic(args.out, result)
+        write_json_atomic(args.out, {**result, "checkpoint": str(args.checkpoint)})
         buf = io.BytesIO()
-        np.savez_compressed(buf, learned=learned, analytic=bar, taus=np.array(taus))
+        np.savez_compressed(
+            buf,
+            learned=learned,
+            analytic=bar,
+            taus=np.array(taus),
+            times=np.array(times),
+            tokens=np.array(tokens),
+        )
         write_bytes_atomic(args.out.with_suffix(".npz"), buf.getvalue())
     if args.plot:
-        plot(taus, iou, bar_iou, times, args.plot)
+        iou = pooled_iou(learned.transpose(0, 2, 1, 3, 4, 5))
+        plot(taus, iou, pooled_iou(bar.transpose(1, 0, 2, 3, 4)), times, args.plot)
 
 
 if __name__ == "__main__":
