@@ -33,6 +33,8 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 from tqdm import tqdm
 
 from wote.core.io import write_bytes_atomic, write_json_atomic
@@ -41,6 +43,7 @@ from wote.evaluation.learned import load_agent
 from wote.experiments.imagination import (
     CLASSES,
     analytic_futures,
+    iou_counts,
     proposals_and_logits,
     simulated_futures,
 )
@@ -49,15 +52,6 @@ from wote.model.losses import decode_bev
 from wote.training.config import future_times
 
 SETS = ("selected", "random_anchors")
-
-
-def counts(predicted: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """Labels ``(S, K, H, W)`` -> intersections and unions ``(2, C, K)`` of the ``CLASSES``."""
-    out = np.zeros((2, len(CLASSES), predicted.shape[1]))
-    for i, label in enumerate(CLASSES.values()):
-        p, t = predicted == label, target == label
-        out[0, i], out[1, i] = (p & t).sum(axis=(0, 2, 3)), (p | t).sum(axis=(0, 2, 3))
-    return out
 
 
 def pooled_iou(c: np.ndarray) -> np.ndarray:
@@ -101,9 +95,6 @@ def cell(v: float) -> str:
 
 def plot(taus: list[float], iou: np.ndarray, bar: np.ndarray, times, path: Path) -> None:
     """IoU of the selected proposals against tau, one panel per class, 2 s and 4 s."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
     names = [n for n in CLASSES if n != "pedestrian" or np.isfinite(iou[:, 0, 1]).any()]
     fig = Figure(figsize=(3.2 * len(names), 3.0))
     FigureCanvasAgg(fig)
@@ -135,10 +126,10 @@ def measure(agent, scenes: list, taus: list[float], seed: int = 0) -> tuple[np.n
         target = simulated_futures(scene, evaluated, agent)
         analytic = analytic_futures(scene, evaluated, agent)
         for s, part in enumerate((slice(0, 1), slice(1, None))):
-            bar[i, s] = counts(analytic[part], target[part])
+            bar[i, s] = iou_counts(analytic[part], target[part])
             for j, decision in enumerate(decisions):
                 drawn = decode_bev(logits[part], decision).cpu().numpy()
-                learned[j, i, s] = counts(drawn, target[part])
+                learned[j, i, s] = iou_counts(drawn, target[part])
     return learned, bar
 
 

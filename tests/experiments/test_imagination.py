@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from wote.experiments.figures.imagination import iou_table_lines
-from wote.experiments.imagination import CLASSES, FlowCounter, IoUCounter
+from wote.experiments.imagination import CLASSES, FlowCounter, IoUCounter, iou_counts
 from wote.features.bev import BevClass
 
 
@@ -50,13 +50,13 @@ def test_decode_tau_pools_scenes_and_bootstraps_the_paired_difference():
     from pathlib import Path
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
-    from decode_tau import counts, paired_interval, pooled_iou
+    from decode_tau import paired_interval, pooled_iou
 
     target = np.zeros((1, 1, 4, 4), np.uint8)
     target[..., :2, :2] = BevClass.VEHICLE  # 4 vehicle pixels
     drawn = np.zeros_like(target)
     drawn[..., :2, :1] = BevClass.VEHICLE  # 2 of them, no false pixel
-    c = counts(drawn, target)  # (2, C, K)
+    c = iou_counts(drawn, target)  # (2, C, K)
     v = list(CLASSES).index("vehicle")
     assert c[:, v, 0].tolist() == [2, 4]
     other = np.zeros_like(c)

@@ -60,6 +60,16 @@ CLASSES = {
 }
 
 
+def iou_counts(predicted: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Labels ``(S, K, H, W)`` of S proposals at K times -> pixel intersections and unions
+    ``(2, C, K)`` of the ``CLASSES``, summed over the proposals."""
+    out = np.zeros((2, len(CLASSES), predicted.shape[1]))
+    for i, label in enumerate(CLASSES.values()):
+        p, t = predicted == label, target == label
+        out[0, i], out[1, i] = (p & t).sum(axis=(0, 2, 3)), (p | t).sum(axis=(0, 2, 3))
+    return out
+
+
 class IoUCounter:
     """Pixel intersections and unions per class and time, pooled over everything added."""
 
@@ -70,10 +80,9 @@ class IoUCounter:
 
     def add(self, predicted: np.ndarray, target: np.ndarray) -> None:
         """``predicted``, ``target``: ``(S, K, H, W)`` labels of S proposals at the K times."""
-        for i, label in enumerate(CLASSES.values()):
-            p, t = predicted == label, target == label
-            self.inter[i] += (p & t).sum(axis=(0, 2, 3))
-            self.union[i] += (p | t).sum(axis=(0, 2, 3))
+        inter, union = iou_counts(predicted, target)
+        self.inter += inter
+        self.union += union
 
     def result(self) -> dict[str, dict[str, float | None]]:
         """``{class: {"2s": iou, ...}}``; None where a class never appears."""
