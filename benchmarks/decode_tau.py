@@ -14,12 +14,15 @@ scenes' intersections and unions). ``--out J.json`` also writes ``J.npz``: the p
 (``learned (tau, scene, set, 2, class, time)``, ``analytic (scene, set, 2, class, time)``;
 intersection, union; ``taus``, ``times``, ``tokens``), and ``--pool J1.npz J2.npz ...``
 prints and writes (``--out``) the same table and differences over the scenes of those runs
-together. On a generated split (its ``index.json`` names each scene's family) the vehicles' IoU
+together. ``--versus B1.npz B2.npz ...`` (with ``--pool``) adds each tau's paired difference to
+another checkpoint's runs on the same scenes (e.g. a fine-tune against the run it started from).
+On a generated split (its ``index.json`` names each scene's family) the vehicles' IoU
 is also printed per family.
 
     python benchmarks/decode_tau.py --checkpoint OUT/best.ckpt --data runs/benchmark/data/val \\
         --tau 0 0.25 0.5 0.75 1 --out tau.json --plot tau.png [--set KEY=VALUE ...]
     python benchmarks/decode_tau.py --pool seed101/tau.npz seed102/tau.npz
+    python benchmarks/decode_tau.py --pool new101.npz new102.npz --versus old101.npz old102.npz
 """
 
 from __future__ import annotations
@@ -199,11 +202,49 @@ def read_counts(paths: list[Path]) -> tuple[np.ndarray, np.ndarray, list[float],
     return learned, bar, runs[0]["taus"].tolist(), tuple(runs[0]["times"].tolist())
 
 
+def versus(
+    learned: np.ndarray, base: np.ndarray, taus: list[float], times
+) -> tuple[dict, list[str]]:
+    """Per-scene counts ``(tau, N, set, 2, C, K)`` of two checkpoints on the same N scenes ->
+    each tau's paired difference (selected proposal), first - base: (JSON, printed lines)."""
+    result, lines = {}, []
+    for j, tau in enumerate(taus):
+        mean, low, high = paired_interval(learned[j, :, 0], base[j, :, 0])
+        result[f"{tau:g}"] = interval(mean, low, high)
+        cells = [
+            f"{c} {t:g}s {mean[a, b]:+.3f} [{low[a, b]:+.3f}, {high[a, b]:+.3f}]"
+            for a, c in enumerate(CLASSES)
+            for b, t in enumerate(times)
+            if c in ("vehicle", "ego")
+        ]
+        lines.append(f"tau {tau:g} - versus, selected (95% scene bootstrap): " + "; ".join(cells))
+    return result, lines
+
+
+def read_versus(pool: list[Path], bases: list[Path], learned: np.ndarray, taus) -> np.ndarray:
+    """``--versus``: the base runs' counts, checked to be of the same scenes as ``--pool``'s
+    (the same count and taus; the same tokens where both files hold them)."""
+    base, _, base_taus, _ = read_counts(bases)
+    if len(bases) != len(pool) or base_taus != taus or base.shape[1:] != learned.shape[1:]:
+        raise SystemExit(
+            f"--versus {[str(p) for p in bases]}: runs {len(bases)}, taus {base_taus}, scenes "
+            f"{base.shape[1]} differ from --pool's {len(pool)}, {taus}, {learned.shape[1]}"
+        )
+    for p, q in zip(pool, bases):
+        a, b = np.load(p), np.load(q)
+        if {"tokens"} <= set(a.files) & set(b.files) and a["tokens"].tolist() != b[
+            "tokens"
+        ].tolist():
+            raise SystemExit(f"{q}: field 'tokens': other scenes than {p}'s")
+    return base
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--checkpoint", type=Path)
     parser.add_argument("--data", type=Path)
     parser.add_argument("--pool", type=Path, nargs="+", help="J.npz files of --out runs to pool")
+    parser.add_argument("--versus", type=Path, nargs="+", help="with --pool: a base's J.npz files")
     parser.add_argument("--tau", type=float, nargs="+", default=[0.0, 0.25, 0.5, 0.75, 1.0])
     parser.add_argument("--scenes", type=int, default=0, help="first N scenes (0 = all)")
     parser.add_argument("--zero-flow", action="store_true", help="the flow prior alone")
@@ -217,6 +258,11 @@ def main() -> None:
         result, lines = summarise(learned, bar, taus, times)
         print(f"{learned.shape[1]} scenes pooled from {len(args.pool)} runs")
         print("\n".join(lines))
+        if args.versus:
+            base = read_versus(args.pool, args.versus, learned, taus)
+            result["difference_to_versus"], lines = versus(learned, base, taus, times)
+            result["versus"] = [str(p) for p in args.versus]
+            print("\n".join(lines))
         if args.out:
             write_json_atomic(args.out, {**result, "pooled": [str(p) for p in args.pool]})
         return

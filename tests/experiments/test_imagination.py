@@ -72,3 +72,42 @@ def test_decode_tau_pools_scenes_and_bootstraps_the_paired_difference():
     noisy = np.stack([union * rng.uniform(0.3, 0.9, (50, 1, 1)), union], axis=1)
     mean, low, high = paired_interval(noisy, b, resamples=500)
     assert low < mean < high and high - low < 0.2
+
+
+def test_decode_tau_versus_pairs_two_checkpoints_on_the_same_scenes(tmp_path):
+    """benchmarks/decode_tau.py --pool A --versus B: the paired difference A - B per tau, and a
+    refusal when B holds other scenes (tokens) or another count of them."""
+    import sys
+    from pathlib import Path
+
+    import pytest
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    from decode_tau import read_counts, read_versus, versus
+
+    union = np.full((2, 6, 2, 1, 4, 2), 10.0)  # (tau, N, set, 1, C, K)
+
+    def run(name: str, share: float, tokens: list[str]) -> Path:
+        learned = np.concatenate([union * share, union], axis=3)  # (tau, N, set, 2, C, K)
+        path = tmp_path / f"{name}.npz"
+        np.savez(
+            path,
+            learned=learned,
+            analytic=learned[0],
+            taus=np.array([0.0, 0.5]),
+            times=np.array([2.0, 4.0]),
+            tokens=np.array(tokens),
+        )
+        return path
+
+    scenes = [f"s{i}" for i in range(6)]
+    new, old = run("new", 0.7, scenes), run("old", 0.5, scenes)
+    learned, _, taus, times = read_counts([new])
+    base = read_versus([new], [old], learned, taus)
+    result, lines = versus(learned, base, taus, times)
+    v = list(CLASSES).index("vehicle")
+    assert np.allclose(result["0.5"]["mean"][v], 0.2) and len(lines) == 2
+    with pytest.raises(SystemExit, match="field 'tokens'"):
+        read_versus([new], [run("shuffled", 0.5, scenes[::-1])], learned, taus)
+    with pytest.raises(SystemExit, match="scenes 12 differ"):
+        read_versus([new], [new, old], learned, taus)

@@ -66,6 +66,7 @@ RESUMABLE_CHANGES = (
     "trainer.log_every_n_steps",
     "trainer.progress",
     "loss.bev_decode_tau",  # how the maps are drawn, not what is learned
+    "trainer.init_from",  # read only when a run starts, never on a resume
 )
 
 
@@ -94,6 +95,27 @@ def check_resume(ckpt: dict, config, anchors: Anchors | None, path: Path) -> Non
     rest = [d for d in changed if d not in fatal]
     if rest:
         warnings.warn(f"{path}: resuming with changed {', '.join(rest)}", stacklevel=3)
+
+
+def init_weights(module: AgentModule, path: str | Path, agent: str, anchors_hash: str) -> None:
+    """Start ``module`` from the weights of the checkpoint at ``path`` (``trainer.init_from``):
+    refused, naming the file and the field, for another agent, other anchors or parameters that
+    are missing, extra or of another shape. The optimiser and the epoch start afresh."""
+    ckpt = read_checkpoint(path)
+    meta, field = ckpt["wote"], f"{path}: trainer.init_from"
+    if meta["agent"] != agent:
+        raise ConfigError(f"{field} holds a {meta['agent']!r} agent, not {agent!r}")
+    if meta["anchors_hash"] != anchors_hash:
+        raise ConfigError(f"{field} was trained with other anchors than this run's")
+    own, theirs = module.state_dict(), ckpt["state_dict"]
+    wrong = sorted(set(own) ^ set(theirs)) + [
+        f"{k} {tuple(theirs[k].shape)} there, {tuple(v.shape)} here"
+        for k, v in own.items()
+        if k in theirs and theirs[k].shape != v.shape
+    ]
+    if wrong:
+        raise ConfigError(f"{field} has other parameters than this model: {'; '.join(wrong[:8])}")
+    module.load_state_dict(theirs, strict=True)
 
 
 def load_module(

@@ -61,6 +61,9 @@ class TrainerConfig:
     log_every_n_steps: int = 10
     monitor: str = ""  # "" = val/total with validation data, else train/total_epoch
     progress: bool = True
+    # A checkpoint whose weights start a fresh run (fine-tuning, e.g. with a wider fine map):
+    # same agent, anchors and parameter shapes; "" = random initialisation. A resume ignores it.
+    init_from: str = ""
 
 
 @dataclass(frozen=True)

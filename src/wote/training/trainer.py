@@ -8,11 +8,12 @@ node, then fits :class:`~wote.training.module.AgentModule` with a Lightning Trai
 configuration or anchors (:func:`wote.training.checkpoints.check_resume`) or on other data:
 ``out_dir/data_identity.json`` records the datasets' identity
 (:func:`wote.data.integrity.dataset_identity`, a digest of their shards' bytes), and a resume on
-datasets with other contents is an error naming both. One writer per ``out_dir``
-(:class:`wote.core.outdir.WriterLock`, taken by rank 0). Multi-GPU: set ``trainer.devices``
-/ ``trainer.strategy`` (``configs/paper.yaml``: 8 GPUs, DDP); each rank reads its share of the cache
-(:class:`~wote.training.dataset.EpochSampler`). Curves are drawn by the callers (``wote train``, the
-benchmark) with :func:`wote.experiments.figures.curves.plot_curves`.
+datasets with other contents is an error naming both. A new run may start from another run's
+weights (``trainer.init_from``, :func:`wote.training.checkpoints.init_weights`). One writer per
+``out_dir`` (:class:`wote.core.outdir.WriterLock`, taken by rank 0). Multi-GPU: set
+``trainer.devices`` / ``trainer.strategy`` (``configs/paper.yaml``: 8 GPUs, DDP); each rank reads
+its share of the cache (:class:`~wote.training.dataset.EpochSampler`). Curves are drawn by the
+callers (``wote train``, the benchmark) with :func:`wote.experiments.figures.curves.plot_curves`.
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ from wote.core.types import ValidationError
 from wote.data.integrity import dataset_identity, describe_identity
 from wote.labels.anchors import Anchors, load_anchors
 from wote.training.cache import cache_path
-from wote.training.checkpoints import check_resume, read_checkpoint
+from wote.training.checkpoints import check_resume, init_weights, read_checkpoint
 from wote.training.config import (
     TrainConfig,
     check_config,
@@ -213,6 +214,8 @@ def _train(config: TrainConfig, out: Path, resume: bool, anchors) -> Path:
     cache_root = Path(config.data.cache_dir or out / "cache")
     data = TrainingData(config, anchors, cache_root)
     module = AgentModule(to_dict(config), None if anchors is None else anchors.poses)
+    if t.init_from and ckpt_path is None:
+        init_weights(module, t.init_from, config.agent, "" if anchors is None else anchors.hash)
     monitor = t.monitor or ("val/total" if config.data.val_dataset else "train/total_epoch")
     kw = {"dirpath": out, "save_top_k": 1, "enable_version_counter": False}
     best = ModelCheckpoint(filename="best", monitor=monitor, mode="min", **kw)
