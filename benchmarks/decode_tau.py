@@ -140,6 +140,17 @@ def interval(mean: np.ndarray, low: np.ndarray, high: np.ndarray) -> dict:
     return {"mean": mean.tolist(), "low": low.tolist(), "high": high.tolist()}
 
 
+def difference_cells(mean, low, high, times, digits: int) -> str:
+    """The vehicles' and the ego's differences ``(C, K)`` with their intervals, one line."""
+    f = f"+.{digits}f"
+    return "; ".join(
+        f"{c} {t:g}s {mean[a, b]:{f}} [{low[a, b]:{f}}, {high[a, b]:{f}}]"
+        for a, c in enumerate(CLASSES)
+        for b, t in enumerate(times)
+        if c in ("vehicle", "ego")
+    )
+
+
 def summarise(
     learned: np.ndarray, bar: np.ndarray, taus: list[float], times
 ) -> tuple[dict, list[str]]:
@@ -176,13 +187,8 @@ def summarise(
         }
         result["difference_to_argmax"][key] = diffs
         mean, low, high = (np.array(diffs["selected"][f]) for f in ("mean", "low", "high"))
-        cells = [
-            f"{c} {t:g}s {mean[a, b]:+.2f} [{low[a, b]:+.2f}, {high[a, b]:+.2f}]"
-            for a, c in enumerate(CLASSES)
-            for b, t in enumerate(times)
-            if c in ("vehicle", "ego")
-        ]
-        lines.append(f"tau {tau:g} - argmax, selected (95% scene bootstrap): " + "; ".join(cells))
+        cells = difference_cells(mean, low, high, times, digits=2)
+        lines.append(f"tau {tau:g} - argmax, selected (95% scene bootstrap): {cells}")
     result["layout"] = "iou[tau][set]: (class, time) over classes " + ", ".join(CLASSES)
     return result, lines
 
@@ -211,13 +217,8 @@ def versus(
     for j, tau in enumerate(taus):
         mean, low, high = paired_interval(learned[j, :, 0], base[j, :, 0])
         result[f"{tau:g}"] = interval(mean, low, high)
-        cells = [
-            f"{c} {t:g}s {mean[a, b]:+.3f} [{low[a, b]:+.3f}, {high[a, b]:+.3f}]"
-            for a, c in enumerate(CLASSES)
-            for b, t in enumerate(times)
-            if c in ("vehicle", "ego")
-        ]
-        lines.append(f"tau {tau:g} - versus, selected (95% scene bootstrap): " + "; ".join(cells))
+        cells = difference_cells(mean, low, high, times, digits=3)
+        lines.append(f"tau {tau:g} - versus, selected (95% scene bootstrap): {cells}")
     return result, lines
 
 
