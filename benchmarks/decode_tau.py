@@ -15,7 +15,10 @@ scenes' intersections and unions). ``--out J.json`` also writes ``J.npz``: the p
 intersection, union; ``taus``, ``times``, ``tokens``), and ``--pool J1.npz J2.npz ...``
 prints and writes (``--out``) the same table and differences over the scenes of those runs
 together. ``--versus B1.npz B2.npz ...`` (with ``--pool``) adds each tau's paired difference to
-another checkpoint's runs on the same scenes (e.g. a fine-tune against the run it started from).
+another checkpoint's runs on the same scenes (e.g. a fine-tune against the run it started from),
+and ``--with C1.npz C2.npz ...`` adds another training seed's runs on the same scenes to
+``--pool``'s, scene by scene (each scene's pixels of both seeds pooled; the bootstrap resamples
+scenes, so a scene's two seeds stay together).
 On a generated split (its ``index.json`` names each scene's family) the vehicles' IoU
 is also printed per family.
 
@@ -246,6 +249,15 @@ def main() -> None:
     parser.add_argument("--data", type=Path)
     parser.add_argument("--pool", type=Path, nargs="+", help="J.npz files of --out runs to pool")
     parser.add_argument("--versus", type=Path, nargs="+", help="with --pool: a base's J.npz files")
+    parser.add_argument(
+        "--with",
+        dest="together",
+        type=Path,
+        nargs="+",
+        action="append",
+        default=[],
+        help="with --pool: another training seed's J.npz files on the same scenes, added",
+    )
     parser.add_argument("--tau", type=float, nargs="+", default=[0.0, 0.25, 0.5, 0.75, 1.0])
     parser.add_argument("--scenes", type=int, default=0, help="first N scenes (0 = all)")
     parser.add_argument("--zero-flow", action="store_true", help="the flow prior alone")
@@ -256,8 +268,12 @@ def main() -> None:
     args = parser.parse_args()
     if args.pool:
         learned, bar, taus, times = read_counts(args.pool)
+        for other in args.together:  # the same scenes: counts add up scene by scene
+            learned = learned + read_versus(args.pool, other, learned, taus)
+            bar = bar + read_counts(other)[1]
         result, lines = summarise(learned, bar, taus, times)
-        print(f"{learned.shape[1]} scenes pooled from {len(args.pool)} runs")
+        seeds = 1 + len(args.together)
+        print(f"{learned.shape[1]} scenes pooled from {len(args.pool)} runs x {seeds}")
         print("\n".join(lines))
         if args.versus:
             base = read_versus(args.pool, args.versus, learned, taus)
@@ -265,7 +281,8 @@ def main() -> None:
             result["versus"] = [str(p) for p in args.versus]
             print("\n".join(lines))
         if args.out:
-            write_json_atomic(args.out, {**result, "pooled": [str(p) for p in args.pool]})
+            pooled = [str(p) for p in args.pool + [q for runs in args.together for q in runs]]
+            write_json_atomic(args.out, {**result, "pooled": pooled})
         return
     if not (args.checkpoint and args.data):
         parser.error("give --checkpoint and --data (or --pool)")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 
 from wote.experiments.figures.imagination import iou_table_lines
@@ -111,3 +113,36 @@ def test_decode_tau_versus_pairs_two_checkpoints_on_the_same_scenes(tmp_path):
         read_versus([new], [run("shuffled", 0.5, scenes[::-1])], learned, taus)
     with pytest.raises(SystemExit, match="scenes 12 differ"):
         read_versus([new], [new, old], learned, taus)
+
+
+def test_decode_tau_with_adds_another_seed_scene_by_scene(tmp_path, monkeypatch, capsys):
+    """--pool A --with B: B's counts (another training seed, the same scenes) are added to A's
+    scene by scene, so the pooled IoU is over both seeds' pixels."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    import decode_tau
+
+    v = list(CLASSES).index("vehicle")
+    files = []
+    for name, inter in (("a", 2.0), ("b", 6.0)):  # vehicle IoU 0.2 and 0.6, union 10
+        learned = np.zeros((2, 3, 2, 2, len(CLASSES), 2))
+        learned[:, :, :, 0, v], learned[:, :, :, 1, v] = inter, 10.0
+        files.append(tmp_path / f"{name}.npz")
+        np.savez(
+            files[-1],
+            learned=learned,
+            analytic=learned[0],
+            taus=np.array([0.0, 0.5]),
+            times=np.array([2.0, 4.0]),
+            tokens=np.array(["s0", "s1", "s2"]),
+        )
+    out = tmp_path / "both.json"
+    argv = ["decode_tau.py", "--pool", str(files[0]), "--with", str(files[1]), "--out", str(out)]
+    monkeypatch.setattr(sys, "argv", argv)
+    decode_tau.main()
+    assert "3 scenes pooled from 1 runs x 2" in capsys.readouterr().out
+    result = json.loads(out.read_text())
+    assert np.isclose(result["iou"]["0.5"]["selected"][v][0], 0.4)  # (2 + 6) / (10 + 10)
+    assert result["pooled"] == [str(f) for f in files]
