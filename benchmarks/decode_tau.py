@@ -26,6 +26,7 @@ is also printed per family.
         --tau 0 0.25 0.5 0.75 1 --out tau.json --plot tau.png [--set KEY=VALUE ...]
     python benchmarks/decode_tau.py --pool seed101/tau.npz seed102/tau.npz
     python benchmarks/decode_tau.py --pool new101.npz new102.npz --versus old101.npz old102.npz
+    python benchmarks/decode_tau.py --pool s0_101.npz s0_102.npz --with s1_101.npz s1_102.npz
 """
 
 from __future__ import annotations
@@ -225,22 +226,24 @@ def versus(
     return result, lines
 
 
-def read_versus(pool: list[Path], bases: list[Path], learned: np.ndarray, taus) -> np.ndarray:
-    """``--versus``: the base runs' counts, checked to be of the same scenes as ``--pool``'s
-    (the same count and taus; the same tokens where both files hold them)."""
-    base, _, base_taus, _ = read_counts(bases)
-    if len(bases) != len(pool) or base_taus != taus or base.shape[1:] != learned.shape[1:]:
+def read_same_scenes(
+    pool: list[Path], others: list[Path], learned: np.ndarray, taus, flag: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """``--versus`` / ``--with``: the per-scene counts (learned, analytic) of other runs, one per
+    ``--pool`` run, checked to be of the same scenes (the same count and taus; the same tokens
+    where both files hold them)."""
+    other, bar, other_taus, _ = read_counts(others)
+    if len(others) != len(pool) or other_taus != taus or other.shape[1:] != learned.shape[1:]:
         raise SystemExit(
-            f"--versus {[str(p) for p in bases]}: runs {len(bases)}, taus {base_taus}, scenes "
-            f"{base.shape[1]} differ from --pool's {len(pool)}, {taus}, {learned.shape[1]}"
+            f"{flag} {[str(p) for p in others]}: runs {len(others)}, taus {other_taus}, scenes "
+            f"{other.shape[1]} differ from --pool's {len(pool)}, {taus}, {learned.shape[1]}"
         )
-    for p, q in zip(pool, bases):
+    for p, q in zip(pool, others):
         a, b = np.load(p), np.load(q)
-        if {"tokens"} <= set(a.files) & set(b.files) and a["tokens"].tolist() != b[
-            "tokens"
-        ].tolist():
+        both = "tokens" in a.files and "tokens" in b.files
+        if both and a["tokens"].tolist() != b["tokens"].tolist():
             raise SystemExit(f"{q}: field 'tokens': other scenes than {p}'s")
-    return base
+    return other, bar
 
 
 def main() -> None:
@@ -268,15 +271,15 @@ def main() -> None:
     args = parser.parse_args()
     if args.pool:
         learned, bar, taus, times = read_counts(args.pool)
-        for other in args.together:  # the same scenes: counts add up scene by scene
-            learned = learned + read_versus(args.pool, other, learned, taus)
-            bar = bar + read_counts(other)[1]
+        for runs in args.together:  # the same scenes: counts add up scene by scene
+            more, more_bar = read_same_scenes(args.pool, runs, learned, taus, "--with")
+            learned, bar = learned + more, bar + more_bar
         result, lines = summarise(learned, bar, taus, times)
         seeds = 1 + len(args.together)
         print(f"{learned.shape[1]} scenes pooled from {len(args.pool)} runs x {seeds}")
         print("\n".join(lines))
         if args.versus:
-            base = read_versus(args.pool, args.versus, learned, taus)
+            base, _ = read_same_scenes(args.pool, args.versus, learned, taus, "--versus")
             result["difference_to_versus"], lines = versus(learned, base, taus, times)
             result["versus"] = [str(p) for p in args.versus]
             print("\n".join(lines))

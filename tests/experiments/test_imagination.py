@@ -85,7 +85,7 @@ def test_decode_tau_versus_pairs_two_checkpoints_on_the_same_scenes(tmp_path):
     import pytest
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
-    from decode_tau import read_counts, read_versus, versus
+    from decode_tau import read_counts, read_same_scenes, versus
 
     union = np.full((2, 6, 2, 1, 4, 2), 10.0)  # (tau, N, set, 1, C, K)
 
@@ -105,14 +105,14 @@ def test_decode_tau_versus_pairs_two_checkpoints_on_the_same_scenes(tmp_path):
     scenes = [f"s{i}" for i in range(6)]
     new, old = run("new", 0.7, scenes), run("old", 0.5, scenes)
     learned, _, taus, times = read_counts([new])
-    base = read_versus([new], [old], learned, taus)
+    base, _ = read_same_scenes([new], [old], learned, taus, "--versus")
     result, lines = versus(learned, base, taus, times)
     v = list(CLASSES).index("vehicle")
     assert np.allclose(result["0.5"]["mean"][v], 0.2) and len(lines) == 2
     with pytest.raises(SystemExit, match="field 'tokens'"):
-        read_versus([new], [run("shuffled", 0.5, scenes[::-1])], learned, taus)
-    with pytest.raises(SystemExit, match="scenes 12 differ"):
-        read_versus([new], [new, old], learned, taus)
+        read_same_scenes([new], [run("shuffled", 0.5, scenes[::-1])], learned, taus, "--versus")
+    with pytest.raises(SystemExit, match="--with .* scenes 12 differ"):
+        read_same_scenes([new], [new, old], learned, taus, "--with")
 
 
 def test_decode_tau_with_adds_another_seed_scene_by_scene(tmp_path, monkeypatch, capsys):
