@@ -82,18 +82,32 @@ def paired_interval(
 
 
 def family_lines(
-    learned: np.ndarray, taus: list[float], families: list[str], times, cls: str = "vehicle"
+    learned: np.ndarray,
+    taus: list[float],
+    families: list[str],
+    times,
+    bar: np.ndarray | None = None,
+    cls: str = "vehicle",
 ) -> list[str]:
     """Per-scene counts ``(tau, N, set, 2, C, K)`` and each scene's family -> a markdown table of
-    the selected proposal's pooled ``cls`` IoU per family (rows) and tau (columns)."""
+    the selected proposal's pooled ``cls`` IoU per family (rows) and tau (columns), with the
+    analytic raster's (``bar`` ``(N, set, 2, C, K)``) in the last columns when given."""
     c = list(CLASSES).index(cls)
     head = [f"tau {t:g} {k:g}s" for t in taus for k in times]
+    head += [f"analytic {k:g}s" for k in times] if bar is not None else []
     lines = [f"| {cls}, family (scenes) | " + " | ".join(head) + " |", "|---|" + "---|" * len(head)]
     for fam in sorted(set(families)):
         rows = np.array([f == fam for f in families])
-        iou = pooled_iou(learned[:, rows, 0])[:, c]  # (tau, K)
-        lines.append(f"| {fam} ({rows.sum()}) | " + " | ".join(map(cell, iou.ravel())) + " |")
+        iou = list(pooled_iou(learned[:, rows, 0])[:, c].ravel())  # (tau x K)
+        iou += list(pooled_iou(bar[rows, 0])[c]) if bar is not None else []
+        lines.append(f"| {fam} ({rows.sum()}) | " + " | ".join(map(cell, iou)) + " |")
     return lines
+
+
+def scene_families(index: Path, tokens: list[str]) -> list[str] | None:
+    """Each token's family from a generated split's ``index.json`` (None: the split names none)."""
+    family = {s["token"]: s["family"] for s in json.loads(index.read_text()).get("scenes", [])}
+    return [family.get(t, "?") for t in tokens] if family else None
 
 
 def cell(v: float) -> str:
@@ -246,6 +260,23 @@ def read_same_scenes(
     return other, bar
 
 
+def pooled_families(args: argparse.Namespace) -> list[str]:
+    """``--index``: the family of each pooled scene, from one ``index.json`` per ``--pool`` run
+    (whose J.npz must hold the tokens)."""
+    if len(args.index) != len(args.pool):
+        raise SystemExit(f"--index: {len(args.index)} files for {len(args.pool)} --pool runs")
+    names = []
+    for run, index in zip(args.pool, args.index):
+        z = np.load(run)
+        if "tokens" not in z.files:
+            raise SystemExit(f"{run}: field 'tokens' missing: its scenes' families are unknown")
+        families = scene_families(index, z["tokens"].tolist())
+        if families is None:
+            raise SystemExit(f"{index}: field 'scenes' names no families")
+        names += families
+    return names
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--checkpoint", type=Path)
@@ -260,6 +291,9 @@ def main() -> None:
         action="append",
         default=[],
         help="with --pool: another training seed's J.npz files on the same scenes, added",
+    )
+    parser.add_argument(
+        "--index", type=Path, nargs="+", help="with --pool: each run's index.json, for families"
     )
     parser.add_argument("--tau", type=float, nargs="+", default=[0.0, 0.25, 0.5, 0.75, 1.0])
     parser.add_argument("--scenes", type=int, default=0, help="first N scenes (0 = all)")
@@ -278,6 +312,8 @@ def main() -> None:
         seeds = 1 + len(args.together)
         print(f"{learned.shape[1]} scenes pooled from {len(args.pool)} runs x {seeds}")
         print("\n".join(lines))
+        if args.index:
+            print("\n".join(family_lines(learned, taus, pooled_families(args), times, bar)))
         if args.versus:
             base, _ = read_same_scenes(args.pool, args.versus, learned, taus, "--versus")
             result["difference_to_versus"], lines = versus(learned, base, taus, times)
@@ -307,11 +343,9 @@ def main() -> None:
     print(f"{len(scenes)} scenes, {args.checkpoint}")
     print("\n".join(lines))
     index = args.data / "index.json"
-    if index.exists():  # generated splits name each scene's family
-        family = {s["token"]: s["family"] for s in json.loads(index.read_text()).get("scenes", [])}
-        if family:
-            names = [family.get(t, "?") for t in tokens]
-            print("\n".join(family_lines(learned, taus, names, times)))
+    names = scene_families(index, tokens) if index.exists() else None
+    if names:  # generated splits name each scene's family
+        print("\n".join(family_lines(learned, taus, names, times, bar)))
     if args.out:  # and the per-scene counts beside it, for pooling several runs
         write_json_atomic(args.out, {**result, "checkpoint": str(args.checkpoint)})
         buf = io.BytesIO()

@@ -146,3 +146,32 @@ def test_decode_tau_with_adds_another_seed_scene_by_scene(tmp_path, monkeypatch,
     result = json.loads(out.read_text())
     assert np.isclose(result["iou"]["0.5"]["selected"][v][0], 0.4)  # (2 + 6) / (10 + 10)
     assert result["pooled"] == [str(f) for f in files]
+
+
+def test_decode_tau_family_lines_pool_each_family_beside_the_analytic(tmp_path):
+    """The per-family table pools each family's pixels for every tau and for the analytic raster;
+    the families come from a generated split's index.json by token."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    from decode_tau import family_lines, scene_families
+
+    v = list(CLASSES).index("vehicle")
+    learned = np.zeros((1, 3, 2, 2, len(CLASSES), 1))  # (tau, N, set, 2, C, K)
+    learned[0, :, 0, 0, v, 0] = [1.0, 3.0, 8.0]  # intersections; unions 10
+    learned[..., 1, v, :] = 10.0
+    bar = learned[0].copy()
+    bar[:, 0, 0, v, 0] = [5.0, 5.0, 2.0]
+    index = tmp_path / "index.json"
+    scenes = [
+        {"token": "a", "family": "merge"},
+        {"token": "b", "family": "merge"},
+        {"token": "c", "family": "curve"},
+    ]
+    index.write_text(json.dumps({"scenes": scenes}))
+    names = scene_families(index, ["a", "b", "c"])
+    assert names == ["merge", "merge", "curve"]
+    lines = family_lines(learned, [0.0], names, [2.0], bar)
+    assert lines[0] == "| vehicle, family (scenes) | tau 0 2s | analytic 2s |"
+    assert lines[2:] == ["| curve (1) | 0.80 | 0.20 |", "| merge (2) | 0.20 | 0.50 |"]
