@@ -97,15 +97,15 @@ def check_resume(ckpt: dict, config, anchors: Anchors | None, path: Path) -> Non
         warnings.warn(f"{path}: resuming with changed {', '.join(rest)}", stacklevel=3)
 
 
-def init_weights(module: AgentModule, path: str | Path, agent: str, anchors_hash: str) -> None:
+def init_weights(module: AgentModule, path: str | Path) -> None:
     """Start ``module`` from the weights of the checkpoint at ``path`` (``trainer.init_from``):
     refused, naming the file and the field, for another agent, other anchors or parameters that
     are missing, extra or of another shape. The optimiser and the epoch start afresh."""
     ckpt = read_checkpoint(path)
-    meta, field = ckpt["wote"], f"{path}: trainer.init_from"
+    meta, field, agent = ckpt["wote"], f"{path}: trainer.init_from", module.config.agent
     if meta["agent"] != agent:
         raise ConfigError(f"{field} holds a {meta['agent']!r} agent, not {agent!r}")
-    if meta["anchors_hash"] != anchors_hash:
+    if meta["anchors_hash"] != module.anchors_hash:
         raise ConfigError(f"{field} was trained with other anchors than this run's")
     own, theirs = module.state_dict(), ckpt["state_dict"]
     wrong = sorted(set(own) ^ set(theirs)) + [

@@ -128,13 +128,18 @@ class AgentModule(L.LightningModule):
         scheduler = torch.optim.lr_scheduler.LambdaLR(opt, factor)
         return {"optimizer": opt, "lr_scheduler": {"scheduler": scheduler, "interval": "epoch"}}
 
+    @property
+    def anchors_hash(self) -> str:
+        """The hash of the anchors buffer ("" when the agent has none), as checkpoints record it."""
+        return Anchors(self.anchors.cpu().numpy()).hash if len(self.anchors) else ""
+
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         checkpoint["wote"] = {
             "format": CHECKPOINT_FORMAT,
             "format_version": CHECKPOINT_VERSION,
             "agent": self.config.agent,
             "config": to_dict(self.config),
-            "anchors_hash": Anchors(self.anchors.cpu().numpy()).hash if len(self.anchors) else "",
+            "anchors_hash": self.anchors_hash,
         }
         checkpoint["wote_rng"] = {"torch": torch.get_rng_state()}
         if torch.cuda.is_available():

@@ -215,7 +215,7 @@ def _train(config: TrainConfig, out: Path, resume: bool, anchors) -> Path:
     data = TrainingData(config, anchors, cache_root)
     module = AgentModule(to_dict(config), None if anchors is None else anchors.poses)
     if t.init_from and ckpt_path is None:
-        init_weights(module, t.init_from, config.agent, "" if anchors is None else anchors.hash)
+        init_weights(module, t.init_from)
     monitor = t.monitor or ("val/total" if config.data.val_dataset else "train/total_epoch")
     kw = {"dirpath": out, "save_top_k": 1, "enable_version_counter": False}
     best = ModelCheckpoint(filename="best", monitor=monitor, mode="min", **kw)
