@@ -253,11 +253,16 @@ def read_same_scenes(
             f"{other.shape[1]} differ from --pool's {len(pool)}, {taus}, {learned.shape[1]}"
         )
     for p, q in zip(pool, others):
-        a, b = np.load(p), np.load(q)
-        both = "tokens" in a.files and "tokens" in b.files
-        if both and a["tokens"].tolist() != b["tokens"].tolist():
+        a, b = tokens_of(p), tokens_of(q)
+        if a is not None and b is not None and a != b:
             raise SystemExit(f"{q}: field 'tokens': other scenes than {p}'s")
     return other, bar
+
+
+def tokens_of(run: Path) -> list[str] | None:
+    """The scene tokens of a J.npz, in its scenes' order (None: written before it held them)."""
+    z = np.load(run)
+    return z["tokens"].tolist() if "tokens" in z.files else None
 
 
 def pooled_families(args: argparse.Namespace) -> list[str]:
@@ -267,10 +272,10 @@ def pooled_families(args: argparse.Namespace) -> list[str]:
         raise SystemExit(f"--index: {len(args.index)} files for {len(args.pool)} --pool runs")
     names = []
     for run, index in zip(args.pool, args.index):
-        z = np.load(run)
-        if "tokens" not in z.files:
+        tokens = tokens_of(run)
+        if tokens is None:
             raise SystemExit(f"{run}: field 'tokens' missing: its scenes' families are unknown")
-        families = scene_families(index, z["tokens"].tolist())
+        families = scene_families(index, tokens)
         if families is None:
             raise SystemExit(f"{index}: field 'scenes' names no families")
         names += families
