@@ -19,7 +19,9 @@ another checkpoint's runs on the same scenes (e.g. a fine-tune against the run i
 and ``--with C1.npz C2.npz ...`` adds another training seed's runs on the same scenes to
 ``--pool``'s, scene by scene (each scene's pixels of both seeds pooled; the bootstrap resamples
 scenes, so a scene's two seeds stay together).
-On a generated split (its ``index.json`` names each scene's family) the vehicles' IoU
+``--class-tau pedestrian=0`` draws that class with its own tau in every row (a per-class
+``loss.bev_decode_tau``), e.g. a rare class by its weighted argmax while the sweep runs over the
+others. On a generated split (its ``index.json`` names each scene's family) the vehicles' IoU
 is also printed per family.
 
     python benchmarks/decode_tau.py --checkpoint OUT/best.ckpt --data runs/benchmark/data/val \\
@@ -54,6 +56,7 @@ from wote.experiments.imagination import (
     proposals_and_logits,
     simulated_futures,
 )
+from wote.features.bev import BevClass
 from wote.model.fine_bev import zero_flow
 from wote.model.losses import decode_bev
 from wote.training.config import future_times
@@ -134,10 +137,22 @@ def plot(taus: list[float], iou: np.ndarray, bar: np.ndarray, times, path: Path)
     write_bytes_atomic(path, buf.getvalue())
 
 
-def measure(agent, scenes: list, taus: list[float], seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """Per-scene counts ``(tau, N, set, 2, C, K)`` of the learned futures drawn with each tau and
-    ``(N, set, 2, C, K)`` of the analytic raster of the same proposals."""
-    decisions = [replace(agent.config.loss, bev_decode_tau=t) for t in taus]
+def decisions(loss, taus: list[float], fixed: dict[int, float]) -> list:
+    """One loss config per tau, drawing every class with that tau except the classes of
+    ``fixed`` (:class:`BevClass` index -> their own tau)."""
+    if not fixed:
+        return [replace(loss, bev_decode_tau=t) for t in taus]
+    n = len(loss.bev_class_weights)
+    return [replace(loss, bev_decode_tau=tuple(fixed.get(c, t) for c in range(n))) for t in taus]
+
+
+def measure(
+    agent, scenes: list, taus: list[float], seed: int = 0, fixed: dict[int, float] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-scene counts ``(tau, N, set, 2, C, K)`` of the learned futures drawn with each tau
+    (the classes of ``fixed`` with their own) and ``(N, set, 2, C, K)`` of the analytic raster of
+    the same proposals."""
+    drawings = decisions(agent.config.loss, taus, fixed or {})
     times, n_anchors = future_times(agent.config), agent.module.model.anchors.shape[0]
     learned = np.zeros((len(taus), len(scenes), len(SETS), 2, len(CLASSES), len(times)))
     bar = np.zeros((len(scenes), len(SETS), 2, len(CLASSES), len(times)))
@@ -148,7 +163,7 @@ def measure(agent, scenes: list, taus: list[float], seed: int = 0) -> tuple[np.n
         analytic = analytic_futures(scene, evaluated, agent)
         for s, part in enumerate((slice(0, 1), slice(1, None))):
             bar[i, s] = iou_counts(analytic[part], target[part])
-            for j, decision in enumerate(decisions):
+            for j, decision in enumerate(drawings):
                 drawn = decode_bev(logits[part], decision).cpu().numpy()
                 learned[j, i, s] = iou_counts(drawn, target[part])
     return learned, bar
@@ -282,6 +297,20 @@ def pooled_families(args: argparse.Namespace) -> list[str]:
     return names
 
 
+def class_taus(items: list[str], parser: argparse.ArgumentParser) -> dict[int, float]:
+    """``--class-tau pedestrian=0`` -> {BevClass.PEDESTRIAN: 0.0}."""
+    out = {}
+    for item in items:
+        name, _, value = item.partition("=")
+        if name.upper() not in BevClass.__members__ or not value:
+            parser.error(
+                f"--class-tau {item!r}: expected CLASS=TAU, CLASS one of "
+                f"{[c.name.lower() for c in BevClass]}"
+            )
+        out[int(BevClass[name.upper()])] = float(value)
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--checkpoint", type=Path)
@@ -307,6 +336,13 @@ def main() -> None:
     parser.add_argument("--out", type=Path, help="write the numbers as JSON here")
     parser.add_argument("--plot", type=Path, help="IoU against tau, as a figure")
     parser.add_argument("--seed", type=int, default=0, help="the random anchors' draw")
+    parser.add_argument(
+        "--class-tau",
+        action="append",
+        default=[],
+        metavar="CLASS=TAU",
+        help="draw this class (a BevClass name, e.g. pedestrian) with its own tau at every --tau",
+    )
     args = parser.parse_args()
     if args.pool:
         learned, bar, taus, times = read_counts(args.pool)
@@ -343,9 +379,12 @@ def main() -> None:
     items = items[: args.scenes] if args.scenes else items
     tokens, scenes = [t for t, _ in items], [s for _, s in items]
     times = future_times(agent.config)
-    learned, bar = measure(agent, scenes, taus, args.seed)
+    fixed = class_taus(args.class_tau, parser)
+    learned, bar = measure(agent, scenes, taus, args.seed, fixed)
     result, lines = summarise(learned, bar, taus, times)
-    print(f"{len(scenes)} scenes, {args.checkpoint}")
+    result["class_tau"] = {BevClass(c).name.lower(): t for c, t in fixed.items()}
+    own = "".join(f", {BevClass(c).name.lower()} at tau {t:g}" for c, t in fixed.items())
+    print(f"{len(scenes)} scenes, {args.checkpoint}{own}")
     print("\n".join(lines))
     index = args.data / "index.json"
     names = scene_families(index, tokens) if index.exists() else None

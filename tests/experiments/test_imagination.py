@@ -175,3 +175,28 @@ def test_decode_tau_family_lines_pool_each_family_beside_the_analytic(tmp_path):
     lines = family_lines(learned, [0.0], names, [2.0], bar)
     assert lines[0] == "| vehicle, family (scenes) | tau 0 2s | analytic 2s |"
     assert lines[2:] == ["| curve (1) | 0.80 | 0.20 |", "| merge (2) | 0.20 | 0.50 |"]
+
+
+def test_decode_tau_class_tau_keeps_one_class_at_its_own_tau():
+    import argparse
+    import sys
+    from pathlib import Path
+
+    import pytest
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    from decode_tau import class_taus, decisions
+    from wote.model.losses import WoTELossConfig
+
+    parser = argparse.ArgumentParser()
+    fixed = class_taus(["pedestrian=0"], parser)
+    assert fixed == {int(BevClass.PEDESTRIAN): 0.0}
+    loss = WoTELossConfig(bev_class_weights=(1.0,) * 5 + (10.0, 100.0, 20.0))
+    drawn = decisions(loss, [0.25, 0.5], fixed)
+    assert [d.bev_decode_tau for d in drawn] == [
+        (0.25,) * 6 + (0.0, 0.25),
+        (0.5,) * 6 + (0.0, 0.5),
+    ]
+    assert [d.bev_decode_tau for d in decisions(loss, [0.5], {})] == [0.5]
+    with pytest.raises(SystemExit):
+        class_taus(["cyclist=0"], parser)

@@ -311,3 +311,28 @@ def test_transfuser_baseline_loss():
     )
     assert terms["traj"].item() == pytest.approx(1.0)
     assert terms["total"].item() == pytest.approx(10 + 10 * math.log(8), rel=1e-6)
+
+
+def test_decode_tau_per_class_shifts_each_class_by_its_own_share():
+    lg = torch.randn(3, 4, 5, 6)
+    weights = (1.0, 2.0, 5.0, 20.0)
+    taus = (0.0, 0.5, 0.0, 1.0)
+    cfg = WoTELossConfig(bev_class_weights=weights, bev_decode_tau=taus)
+    shift = (torch.tensor(taus) * torch.tensor(weights).log())[:, None, None]
+    assert torch.equal(decode_bev(lg, cfg), (lg - shift).argmax(1))
+    same = WoTELossConfig(bev_class_weights=weights, bev_decode_tau=(0.5,) * 4)
+    assert torch.equal(decode_bev(lg, same), decode_bev(lg, replace(same, bev_decode_tau=0.5)))
+    with pytest.raises(ValueError, match="3 entries for 4 class weights"):
+        WoTELossConfig(bev_class_weights=weights, bev_decode_tau=(0.5, 0.5, 0.5))
+
+
+def test_decode_tau_per_class_reads_from_yaml_overrides():
+    from wote.core.config import apply_overrides, from_dict, to_dict
+
+    data = apply_overrides(
+        to_dict(WoTELossConfig(bev_class_weights=(1.0, 10.0))),
+        ["bev_decode_tau=[0.5, 0]"],
+    )
+    assert from_dict(WoTELossConfig, data).bev_decode_tau == (0.5, 0.0)
+    data = apply_overrides(data, ["bev_decode_tau=0.25"])
+    assert from_dict(WoTELossConfig, data).bev_decode_tau == 0.25

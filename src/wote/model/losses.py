@@ -40,6 +40,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import Tensor
@@ -74,14 +75,22 @@ class WoTELossConfig:
     future_flow_weight: float = 0.0
     future_flow_map_weight: float = 1.0
     # not a loss: the decision that draws a map from the BEV logits (:func:`decode_bev`), the
-    # argmax of logits - bev_decode_tau x log(bev_class_weights); 0 is the plain argmax
-    bev_decode_tau: float = 0.0
+    # argmax of logits - bev_decode_tau x log(bev_class_weights); 0 is the plain argmax. One
+    # value for every class, or one per class (as bev_class_weights), e.g. a rare class drawn
+    # by its weighted argmax (0) and the others with half the weights' shift taken off (0.5)
+    bev_decode_tau: float | tuple[float, ...] = 0.0
 
     def __post_init__(self) -> None:
-        if self.bev_decode_tau and not self.bev_class_weights:
+        taus = np.atleast_1d(np.asarray(self.bev_decode_tau, float))
+        if taus.any() and not self.bev_class_weights:
             raise ValueError(
                 f"loss.bev_decode_tau={self.bev_decode_tau} shifts the decision by the class "
                 "weights: needs loss.bev_class_weights"
+            )
+        if taus.size > 1 and taus.size != len(self.bev_class_weights):
+            raise ValueError(
+                f"loss.bev_decode_tau has {taus.size} entries for "
+                f"{len(self.bev_class_weights)} class weights"
             )
         if any(w <= 0 for w in self.bev_class_weights):
             raise ValueError(f"loss.bev_class_weights: {self.bev_class_weights} must be > 0")
@@ -119,13 +128,15 @@ def decode_bev(logits: Tensor, cfg: WoTELossConfig, dim: int = -3) -> Tensor:
     w_c p_c / sum_k w_k p_k, so the plain argmax paints a rare, up-weighted class wherever it is
     a fair possibility: blobs around an uncertain car. tau = 1 undoes the weights (the decision
     for pixel accuracy; the logit adjustment of Menon et al., 2021); between 0 and 1 it trades
-    the class's misses against its false pixels, which is what its IoU weighs."""
-    if not cfg.bev_decode_tau:
+    the class's misses against its false pixels, which is what its IoU weighs. A tau per class
+    takes each class's own share of its shift off."""
+    tau = logits.new_tensor(cfg.bev_decode_tau)
+    if not tau.any():
         return logits.argmax(dim)
     shape = [1] * logits.ndim
     shape[dim] = -1
-    shift = logits.new_tensor(cfg.bev_class_weights).log().reshape(shape)
-    return (logits - cfg.bev_decode_tau * shift).argmax(dim)
+    shift = (tau * logits.new_tensor(cfg.bev_class_weights).log()).reshape(shape)
+    return (logits - shift).argmax(dim)
 
 
 def soft_dice_loss(logits: Tensor, target: Tensor, eps: float = 1.0) -> Tensor:

@@ -1,0 +1,237 @@
+"""Which vehicles a WoTE checkpoint's imagined future drops: each logged vehicle's pixel recall in
+the decoded future of the selected proposal and in the analytic raster of the same proposal,
+grouped by how the vehicle moves and where it was at t0 (issue 13, item 3;
+:mod:`wote.experiments.vehicle_recall`).
+
+    python benchmarks/vehicle_recall.py --checkpoint OUT/best.ckpt --data runs/benchmark/data/val \\
+        --out recall.json [--set loss.bev_decode_tau=0.5]
+    python benchmarks/vehicle_recall.py --pool seed101.npz seed102.npz \\
+        [--family pedestrian --index seed101/index.json seed102/index.json]
+
+``--out J.json`` also writes ``J.npz`` (the per-scene group counts, ``kind`` and ``origin``
+``(N, K, G, 4)``: vehicles, target pixels, learned hits, analytic hits; ``false_px (N, 2, K)``;
+``times``; ``tokens``), which ``--pool`` reads back to print several runs' scenes together. The
+interval of each difference is a 95 % percentile bootstrap over scenes. ``--family`` keeps the
+scenes of those families (read from the splits' ``index.json``: ``--index`` or
+``DATA/index.json``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import warnings
+from pathlib import Path
+
+import numpy as np
+import torch
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from tqdm import tqdm
+
+from wote.core.io import write_bytes_atomic, write_json_atomic
+from wote.data.dataset import iter_scenes
+from wote.evaluation.learned import load_agent
+from wote.experiments.imagination import analytic_futures, proposals_and_logits, simulated_futures
+from wote.experiments.vehicle_recall import (
+    KINDS,
+    ORIGINS,
+    group_counts,
+    recall,
+    recall_difference,
+    scene_counts,
+)
+from wote.model.losses import decode_bev
+from wote.training.config import future_times
+
+DRAWN = ("learned", "analytic")
+
+
+def measure(agent, scenes: list) -> dict[str, np.ndarray]:
+    """Group counts of the scenes (see the module docstring)."""
+    times = future_times(agent.config)
+    grid = agent.config.data.targets.bev.grid
+    counts, tokens = [], []
+    for scene in tqdm(scenes, desc="scenes", unit="scene"):
+        evaluated, logits, _, _ = proposals_and_logits(agent, scene, None)
+        target = simulated_futures(scene, evaluated, agent)[0]  # (K, H, W)
+        learned = decode_bev(logits, agent.config.loss).cpu().numpy()[0]
+        drawn = np.stack([learned, analytic_futures(scene, evaluated, agent)[0]])
+        frames = scene.t0_index + np.round(np.asarray(times) / scene.dt_s).astype(int)
+        counts.append(scene_counts(scene, frames, target, drawn, grid))
+        tokens.append(scene.token)
+    return {
+        "kind": group_counts(counts, "kind", len(KINDS)),
+        "origin": group_counts(counts, "origin", len(ORIGINS)),
+        "false_px": np.stack([c["false_px"] for c in counts]),
+        "times": np.asarray(times, float),
+        "tokens": np.asarray(tokens),
+    }
+
+
+def table(grouped: np.ndarray, names: tuple[str, ...], times: np.ndarray, title: str) -> list[str]:
+    """Markdown rows: per group and time, vehicles, target pixels, both recalls and their
+    difference with its interval."""
+    r = recall(grouped)
+    diff, low, high = recall_difference(grouped)
+    sums = grouped.sum(axis=0)
+    head = f"| {title} | " + " | ".join(
+        f"vehicles / px {t:g}s | learned / analytic {t:g}s | learned - analytic {t:g}s"
+        for t in times
+    )
+    lines = [head + " |", "|---" * (1 + 3 * len(times)) + "|"]
+    for g, name in enumerate(names):
+        cells = []
+        for k in range(len(times)):
+            cells.append(f"{sums[k, g, 0]:.0f} / {sums[k, g, 1]:.0f}")
+            if not sums[k, g, 1]:
+                cells += ["-", "-"]
+                continue
+            cells.append(f"{r[k, g, 0]:.2f} / {r[k, g, 1]:.2f}")
+            cells.append(f"{diff[k, g]:+.2f} [{low[k, g]:+.2f}, {high[k, g]:+.2f}]")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def report(result: dict[str, np.ndarray]) -> dict:
+    times = result["times"]
+    lines = [f"{len(result['tokens'])} scenes; vehicle pixel recall of the selected proposal"]
+    lines += [*table(result["kind"], KINDS, times, "motion"), ""]
+    lines += [*table(result["origin"], ORIGINS, times, "at t0"), ""]
+    false_px = result["false_px"].sum(axis=0)  # (2, K)
+    target_px = result["kind"].sum(axis=0)[:, :, 1].sum(axis=1)  # (K,)
+    for d, name in enumerate(DRAWN):
+        cells = ", ".join(
+            f"{t:g}s {false_px[d, k]:.0f} ({false_px[d, k] / max(target_px[k], 1):.2f} x the "
+            f"target's {target_px[k]:.0f})"
+            for k, t in enumerate(times)
+        )
+        lines.append(f"{name}: vehicle pixels where the target has none: {cells}")
+    print("\n".join(lines))
+    r = {by: recall(result[by]) for by in ("kind", "origin")}
+    return {
+        "scenes": len(result["tokens"]),
+        "times": times.tolist(),
+        "recall": {
+            by: {
+                name: {
+                    f"{t:g}s": dict(zip(DRAWN, r[by][k, g].tolist())) for k, t in enumerate(times)
+                }
+                for g, name in enumerate(KINDS if by == "kind" else ORIGINS)
+            }
+            for by in r
+        },
+        "false_px": {name: false_px[d].tolist() for d, name in enumerate(DRAWN)},
+    }
+
+
+def of_families(result: dict[str, np.ndarray], indexes: list[Path], keep: set[str]) -> dict:
+    """The scenes of ``result`` whose family (from the splits' ``index.json``) is in ``keep``."""
+    family = {}
+    for index in indexes:
+        family |= {s["token"]: s["family"] for s in json.loads(index.read_text())["scenes"]}
+    missing = [t for t in result["tokens"] if t not in family]
+    if missing:
+        raise SystemExit(f"--index {indexes}: no family for {len(missing)} scenes ({missing[0]})")
+    rows = np.array([family[t] in keep for t in result["tokens"]], bool)
+    if not rows.any():
+        raise SystemExit(f"--family {sorted(keep)}: none of the {len(rows)} scenes")
+    per_scene = ("kind", "origin", "false_px", "tokens")
+    return {k: v[rows] if k in per_scene else v for k, v in result.items()}
+
+
+def plot(result: dict[str, np.ndarray], path: Path) -> None:
+    """Recall per motion kind and per t0 origin, learned beside analytic, one column per time;
+    the error bars are the learned recall's 95 % scene bootstrap."""
+    times = result["times"]
+    fig = Figure(figsize=(4.2 * len(times), 6.0))
+    FigureCanvasAgg(fig)
+    for row, (by, names) in enumerate((("kind", KINDS), ("origin", ORIGINS))):
+        r = recall(result[by])  # (K, G, M)
+        boot = bootstrap_recall(result[by])  # (B, K, G)
+        for k, t in enumerate(times):
+            ax = fig.add_subplot(2, len(times), row * len(times) + k + 1)
+            x = np.arange(len(names))
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)  # a group without pixels
+                low, high = np.nanpercentile(boot[:, k], [2.5, 97.5], axis=0)
+            err = np.nan_to_num([r[k, :, 0] - low, high - r[k, :, 0]])
+            ax.bar(x - 0.2, r[k, :, 0], 0.4, yerr=err, capsize=2, label="learned")
+            ax.bar(x + 0.2, r[k, :, 1], 0.4, label="analytic")
+            ax.set_xticks(x, [n.replace("_", " ") for n in names], rotation=30, fontsize=7)
+            ax.set(ylim=(0, 1.05), title=f"{t:g} s, by {'motion' if by == 'kind' else 't0 place'}")
+            if k == 0:
+                ax.set_ylabel("vehicle pixel recall")
+            if row == 0 and k == 0:
+                ax.legend(fontsize=7)
+    false_px = result["false_px"].sum(axis=0)  # (2, K)
+    target_px = result["kind"].sum(axis=0)[:, :, 1].sum(axis=1)  # (K,)
+    share = ", ".join(
+        f"{t:g} s {false_px[0, k] / target_px[k]:.2f} / {false_px[1, k] / target_px[k]:.2f}"
+        for k, t in enumerate(times)
+    )
+    fig.suptitle(
+        f"{len(result['tokens'])} scenes; vehicle pixels drawn where the target has none, "
+        f"x the target's, learned / analytic: {share}",
+        fontsize=8,
+    )
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    write_bytes_atomic(path, buf.getvalue())
+
+
+def bootstrap_recall(grouped: np.ndarray, samples: int = 1000, seed: int = 0) -> np.ndarray:
+    """``(B, K, G)`` the learned recall over scene resamples of ``group_counts`` output."""
+    rng, n = np.random.default_rng(seed), len(grouped)
+    return np.stack([recall(grouped[rng.integers(0, n, n)])[..., 0] for _ in range(samples)])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--checkpoint", type=Path)
+    parser.add_argument("--data", type=Path)
+    parser.add_argument("--scenes", type=int, default=0, help="first N scenes (0 = all)")
+    parser.add_argument("--pool", type=Path, nargs="+", help="J.npz files of earlier runs")
+    parser.add_argument("--family", nargs="+", help="only the scenes of these families")
+    parser.add_argument("--index", type=Path, nargs="+", help="index.json of the splits read")
+    parser.add_argument("--out", type=Path, help="write the numbers as JSON (and J.npz) here")
+    parser.add_argument("--plot", type=Path, help="draw the recalls to this PNG")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="test-time config override that changes no weights, e.g. loss.bev_decode_tau=0.5",
+    )
+    args = parser.parse_args()
+    if args.pool:
+        runs = [np.load(p) for p in args.pool]
+        if len({tuple(r["times"]) for r in runs}) != 1:
+            parser.error(f"--pool: the runs have other future times ({args.pool})")
+        result = {k: np.concatenate([r[k] for r in runs]) for k in ("kind", "origin", "false_px")}
+        result |= {"times": runs[0]["times"], "tokens": np.concatenate([r["tokens"] for r in runs])}
+    elif args.checkpoint and args.data:
+        torch.set_num_threads(1)
+        agent = load_agent(args.checkpoint, overrides=tuple(args.set))
+        scenes = [s for _, s, _, _ in iter_scenes(args.data)]
+        with torch.no_grad():
+            result = measure(agent, scenes[: args.scenes] if args.scenes else scenes)
+    else:
+        parser.error("give --checkpoint and --data, or --pool")
+    if args.family:
+        indexes = args.index or ([args.data / "index.json"] if args.data else [])
+        result = of_families(result, indexes, set(args.family))
+    summary = report(result)
+    if args.plot:
+        plot(result, args.plot)
+    if args.out:
+        write_json_atomic(args.out, {**summary, "checkpoint": str(args.checkpoint)})
+        buffer = io.BytesIO()
+        np.savez_compressed(buffer, **result)
+        write_bytes_atomic(args.out.with_suffix(".npz"), buffer.getvalue())
+
+
+if __name__ == "__main__":
+    main()
