@@ -53,6 +53,7 @@ from wote.experiments.imagination import (
     CLASSES,
     analytic_futures,
     iou_counts,
+    probability_on_target,
     proposals_and_logits,
     simulated_futures,
 )
@@ -148,25 +149,28 @@ def decisions(loss, taus: list[float], fixed: dict[int, float]) -> list:
 
 def measure(
     agent, scenes: list, taus: list[float], seed: int = 0, fixed: dict[int, float] | None = None
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per-scene counts ``(tau, N, set, 2, C, K)`` of the learned futures drawn with each tau
-    (the classes of ``fixed`` with their own) and ``(N, set, 2, C, K)`` of the analytic raster of
-    the same proposals."""
+    (the classes of ``fixed`` with their own), ``(N, set, 2, C, K)`` of the analytic raster of
+    the same proposals, and ``(N, 2, C, K)`` the selected proposal's
+    :func:`~wote.experiments.imagination.probability_on_target`."""
     drawings = decisions(agent.config.loss, taus, fixed or {})
     times, n_anchors = future_times(agent.config), agent.module.model.anchors.shape[0]
     learned = np.zeros((len(taus), len(scenes), len(SETS), 2, len(CLASSES), len(times)))
     bar = np.zeros((len(scenes), len(SETS), 2, len(CLASSES), len(times)))
+    prob = np.zeros((len(scenes), 2, len(CLASSES), len(times)))  # selected proposal
     for i, scene in enumerate(tqdm(scenes, desc="scenes", unit="scene")):
         draw = np.random.default_rng([seed, i]).choice(n_anchors, 4, replace=False)
         evaluated, logits, _, _ = proposals_and_logits(agent, scene, draw)
         target = simulated_futures(scene, evaluated, agent)
         analytic = analytic_futures(scene, evaluated, agent)
+        prob[i] = probability_on_target(logits[:1], target[:1])
         for s, part in enumerate((slice(0, 1), slice(1, None))):
             bar[i, s] = iou_counts(analytic[part], target[part])
             for j, decision in enumerate(drawings):
                 drawn = decode_bev(logits[part], decision).cpu().numpy()
                 learned[j, i, s] = iou_counts(drawn, target[part])
-    return learned, bar
+    return learned, bar, prob
 
 
 def interval(mean: np.ndarray, low: np.ndarray, high: np.ndarray) -> dict:
@@ -380,8 +384,21 @@ def main() -> None:
     tokens, scenes = [t for t, _ in items], [s for _, s in items]
     times = future_times(agent.config)
     fixed = class_taus(args.class_tau, parser)
-    learned, bar = measure(agent, scenes, taus, args.seed, fixed)
+    learned, bar, prob = measure(agent, scenes, taus, args.seed, fixed)
     result, lines = summarise(learned, bar, taus, times)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        on_target = prob[:, 0].sum(axis=0) / prob[:, 1].sum(axis=0)  # (C, K)
+    result["probability_on_target"] = {
+        c: {f"{t:g}s": float(on_target[i, k]) for k, t in enumerate(times)}
+        for i, c in enumerate(CLASSES)
+    }
+    lines.append(
+        "mean predicted probability of each class on its own target pixels, selected: "
+        + "; ".join(
+            f"{c} " + " / ".join(f"{on_target[i, k]:.3f}" for k in range(len(times)))
+            for i, c in enumerate(CLASSES)
+        )
+    )
     result["class_tau"] = {BevClass(c).name.lower(): t for c, t in fixed.items()}
     own = "".join(f", {BevClass(c).name.lower()} at tau {t:g}" for c, t in fixed.items())
     print(f"{len(scenes)} scenes, {args.checkpoint}{own}")

@@ -200,3 +200,19 @@ def test_decode_tau_class_tau_keeps_one_class_at_its_own_tau():
     assert [d.bev_decode_tau for d in decisions(loss, [0.5], {})] == [0.5]
     with pytest.raises(SystemExit):
         class_taus(["cyclist=0"], parser)
+
+
+def test_probability_on_target_averages_each_class_on_its_own_pixels():
+    import torch
+
+    from wote.experiments.imagination import probability_on_target
+
+    target = np.full((1, 2, 2, 2), int(BevClass.ROAD))
+    target[0, 0, 0, 0] = BevClass.VEHICLE  # one vehicle pixel at the first time, none later
+    logits = torch.zeros((1, 2, len(BevClass), 2, 2))
+    logits[0, 0, int(BevClass.VEHICLE), 0, 0] = np.log(3 * (len(BevClass) - 1))  # p = 0.75
+    out = probability_on_target(logits, target)
+    v, r = list(CLASSES).index("vehicle"), list(CLASSES).index("road")
+    assert out[1, v].tolist() == [1, 0] and out[1, r].tolist() == [3, 4]
+    np.testing.assert_allclose(out[0, v], [0.75, 0.0])
+    np.testing.assert_allclose(out[0, r] / out[1, r], [1 / len(BevClass)] * 2)

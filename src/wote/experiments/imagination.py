@@ -70,6 +70,19 @@ def iou_counts(predicted: np.ndarray, target: np.ndarray) -> np.ndarray:
     return out
 
 
+def probability_on_target(logits: torch.Tensor, target: np.ndarray) -> np.ndarray:
+    """Future logits ``(S, K, L, H, W)`` and target labels ``(S, K, H, W)`` -> ``(2, C, K)``:
+    each of the ``CLASSES``' summed predicted probability on its own target pixels, and the
+    count of those pixels (their ratio near 0: the decoder has given the class up)."""
+    prob = torch.softmax(logits.float(), dim=2).cpu().numpy()
+    out = np.zeros((2, len(CLASSES), target.shape[1]))
+    for i, label in enumerate(CLASSES.values()):
+        on = target == label  # (S, K, H, W)
+        out[0, i] = (prob[:, :, int(label)] * on).sum(axis=(0, 2, 3))
+        out[1, i] = on.sum(axis=(0, 2, 3))
+    return out
+
+
 class IoUCounter:
     """Pixel intersections and unions per class and time, pooled over everything added."""
 
