@@ -207,7 +207,16 @@ def main() -> None:
     )
     args = parser.parse_args()
     if args.pool:
+        missing = [str(p) for p in args.pool if not p.is_file()]
+        if missing:
+            parser.error(f"--pool: no such file {missing}")
         runs = [np.load(p) for p in args.pool]
+        for p, r in zip(args.pool, runs):
+            absent = {"kind", "origin", "false_px", "times", "tokens"} - set(r.files)
+            if absent:
+                parser.error(
+                    f"--pool {p}: not a vehicle_recall.py --out file (no {sorted(absent)})"
+                )
         if len({tuple(r["times"]) for r in runs}) != 1:
             parser.error(f"--pool: the runs have other future times ({args.pool})")
         result = {k: np.concatenate([r[k] for r in runs]) for k in ("kind", "origin", "false_px")}
