@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from wote.cli.common import add_checkpoint_set_arg
 from wote.core.observation import observe
 from wote.data.dataset import iter_scenes
 from wote.evaluation.learned import load_agent
@@ -37,13 +38,7 @@ def main() -> None:
     parser.add_argument("--data", type=Path, required=True)
     parser.add_argument("--scenes", type=int, default=0, help="first N scenes (0 = all)")
     parser.add_argument("--out", type=Path, help="write the numbers as JSON here")
-    parser.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="test-time config override that changes no weights, e.g. loss.bev_decode_tau=0.5",
-    )
+    add_checkpoint_set_arg(parser)
     args = parser.parse_args()
     torch.set_num_threads(1)
     agent = load_agent(args.checkpoint, overrides=tuple(args.set))

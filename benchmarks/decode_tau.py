@@ -46,6 +46,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from tqdm import tqdm
 
+from wote.cli.common import add_checkpoint_set_arg
 from wote.core.io import write_bytes_atomic, write_json_atomic
 from wote.data.dataset import iter_scenes
 from wote.evaluation.learned import load_agent
@@ -336,7 +337,7 @@ def main() -> None:
     parser.add_argument("--tau", type=float, nargs="+", default=[0.0, 0.25, 0.5, 0.75, 1.0])
     parser.add_argument("--scenes", type=int, default=0, help="first N scenes (0 = all)")
     parser.add_argument("--zero-flow", action="store_true", help="the flow prior alone")
-    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    add_checkpoint_set_arg(parser)
     parser.add_argument("--out", type=Path, help="write the numbers as JSON here")
     parser.add_argument("--plot", type=Path, help="IoU against tau, as a figure")
     parser.add_argument("--seed", type=int, default=0, help="the random anchors' draw")

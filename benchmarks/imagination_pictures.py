@@ -17,6 +17,7 @@ from pathlib import Path
 
 import torch
 
+from wote.cli.common import add_checkpoint_set_arg
 from wote.core.observation import observe
 from wote.data.dataset import iter_scenes
 from wote.evaluation.learned import load_agent
@@ -30,13 +31,7 @@ def main() -> None:
     parser.add_argument("--family", nargs="+", required=True, help="scene families to draw")
     parser.add_argument("--per-family", type=int, default=1)
     parser.add_argument("--out", type=Path, required=True)
-    parser.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="test-time config override for every checkpoint (fields that change no weights)",
-    )
+    add_checkpoint_set_arg(parser)
     args = parser.parse_args()
     torch.set_num_threads(1)
     pairs = [c.split("=", 1) for c in args.checkpoints]

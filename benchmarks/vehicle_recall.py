@@ -30,6 +30,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from tqdm import tqdm
 
+from wote.cli.common import add_checkpoint_set_arg
 from wote.core.io import write_bytes_atomic, write_json_atomic
 from wote.data.dataset import iter_scenes
 from wote.evaluation.learned import load_agent
@@ -198,13 +199,7 @@ def main() -> None:
     parser.add_argument("--index", type=Path, nargs="+", help="index.json of the splits read")
     parser.add_argument("--out", type=Path, help="write the numbers as JSON (and J.npz) here")
     parser.add_argument("--plot", type=Path, help="draw the recalls to this PNG")
-    parser.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="test-time config override that changes no weights, e.g. loss.bev_decode_tau=0.5",
-    )
+    add_checkpoint_set_arg(parser)
     args = parser.parse_args()
     if args.pool:
         missing = [str(p) for p in args.pool if not p.is_file()]

@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from wote.cli.common import add_checkpoint_set_arg
 from wote.data.dataset import iter_scenes
 from wote.evaluation.learned import load_agent
 from wote.experiments.figures.imagination import iou_table_lines
@@ -96,13 +97,7 @@ def main() -> None:
         action="store_true",
         help="score the moved current map itself instead of the head (fine.move_classes)",
     )
-    parser.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="test-time config override that changes no weights, e.g. a wider fine map",
-    )
+    add_checkpoint_set_arg(parser)
     args = parser.parse_args()
     torch.set_num_threads(1)
     scenes = [s for _, s, _, _ in iter_scenes(args.data)]

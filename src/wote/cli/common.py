@@ -29,6 +29,18 @@ def add_config_args(p: argparse.ArgumentParser) -> None:
     )
 
 
+def add_checkpoint_set_arg(p: argparse.ArgumentParser) -> None:
+    """--set for scripts that read a trained checkpoint: overrides that change no weights."""
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="test-time config override that changes no weights, e.g. loss.bev_decode_tau=0.5 "
+        "or a wider fine map (repeatable)",
+    )
+
+
 def add_precision_arg(p: argparse.ArgumentParser) -> None:
     """``--precision fp32|bf16`` for a learned agent (bf16: autocast; changes no weights)."""
     p.add_argument(
