@@ -373,6 +373,7 @@ def main() -> None:
         parser.error("give --checkpoint and --data (or --pool)")
     torch.set_num_threads(1)
     taus = sorted({0.0, *args.tau})
+    fixed = class_taus(args.class_tau, parser)
     agent = load_agent(args.checkpoint, overrides=tuple(args.set))
     if agent.config.agent != "wote":
         parser.error(f"{args.checkpoint}: agent {agent.config.agent!r} decodes no futures")
@@ -384,7 +385,6 @@ def main() -> None:
     items = items[: args.scenes] if args.scenes else items
     tokens, scenes = [t for t, _ in items], [s for _, s in items]
     times = future_times(agent.config)
-    fixed = class_taus(args.class_tau, parser)
     learned, bar, prob = measure(agent, scenes, taus, args.seed, fixed)
     result, lines = summarise(learned, bar, taus, times)
     with np.errstate(invalid="ignore", divide="ignore"):
