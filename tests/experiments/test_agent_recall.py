@@ -1,4 +1,4 @@
-"""Per-vehicle recall of drawn futures, grouped by motion and by where the vehicle was at t0."""
+"""Per-agent recall of drawn futures, grouped by motion and by where the agent was at t0."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from wote.core.types import Agents, LaneGraph, MapData, ObjectType, Polygons, Scene
-from wote.experiments.vehicle_recall import (
+from wote.experiments.agent_recall import (
     KINDS,
     ORIGINS,
     group_counts,
@@ -44,17 +44,22 @@ def test_origins_against_the_target_grid():
     assert names == ["on_target", "ahead", "behind", "beside", "unseen"]
 
 
-def _scene(objects: list[tuple[float, float, float, float, float]], t0: int = 15) -> Scene:
-    """Vehicles (x, y, heading, vx, vy) at t0 moving at constant velocity; the ego stands at
-    the origin; an empty map."""
+def _scene(
+    objects: list[tuple[float, float, float, float, float]],
+    t0: int = 15,
+    category: ObjectType = ObjectType.VEHICLE,
+    size_m: tuple[float, float, float] = (4.5, 2.0, 1.6),
+) -> Scene:
+    """Agents (x, y, heading, vx, vy) at t0 moving at constant velocity; the ego stands at the
+    origin; an empty map."""
     n, a = 61, len(objects)
     t = (np.arange(n) - t0) * 0.1
     x, y, h, vx, vy = (np.array(c, float) for c in zip(*objects))
     xy = np.stack([x + t[:, None] * vx, y + t[:, None] * vy], -1)  # (T, A, 2)
     agents = Agents(
         np.array([f"car{i}" for i in range(a)]),
-        np.full(a, int(ObjectType.VEHICLE), np.int8),
-        np.tile([4.5, 2.0, 1.6], (a, 1)),
+        np.full(a, int(category), np.int8),
+        np.tile(size_m, (a, 1)),
         xy,
         np.tile(h, (n, 1)),
         np.tile(np.stack([vx, vy], -1), (n, 1, 1)),
@@ -86,7 +91,8 @@ def test_scene_counts_find_the_dropped_vehicle_and_the_false_pixels():
     window = dropped[0, r0:r1, c0:c1]
     window[window == BevClass.VEHICLE] = BevClass.BACKGROUND  # the oncoming car is left out
     dropped[0, :4, :4] = BevClass.VEHICLE  # 16 false pixels
-    counts = scene_counts(scene, frames, target, np.stack([target, dropped]), GRID)
+    now = bev_semantic_map(scene, 15, np.zeros(3))
+    counts = scene_counts(scene, frames, target, np.stack([target, dropped]), now, GRID)
 
     kinds = [KINDS[k] for k in counts["kind"][0]]
     assert kinds == ["stationary", "oncoming", "same_direction"]
@@ -99,6 +105,7 @@ def test_scene_counts_find_the_dropped_vehicle_and_the_false_pixels():
         counts["target_px"][0, 2],
     ]
     assert counts["false_px"].tolist() == [[0], [16]]
+    assert counts["left_px"].tolist() == [[0], [0]]  # the corner held no vehicle at t0
 
     grouped = group_counts([counts, counts], "kind", len(KINDS))  # (N, K, G, 2 + M)
     assert grouped.shape == (2, 1, len(KINDS), 4)
@@ -114,8 +121,24 @@ def test_scene_counts_find_the_dropped_vehicle_and_the_false_pixels():
 def test_a_vehicle_hidden_under_the_ego_has_no_target_pixel():
     scene = _scene([(1.0, 0.0, 0.0, 0.0, 0.0)])  # parked where the ego stands
     target = bev_semantic_map(scene, 35, np.zeros(3))[None]
-    counts = scene_counts(scene, np.array([35]), target, target[None], GRID)
+    counts = scene_counts(scene, np.array([35]), target, target[None], target[0], GRID)
     assert counts["kind"].tolist() == [[-1]] and counts["target_px"].tolist() == [[0]]
+
+
+def test_a_pedestrian_drawn_where_it_was_is_left_behind():
+    walker = (10.0, 5.0, np.pi / 2, 0.0, 1.4)  # crosses to the left, 2.8 m in 2 s
+    scene = _scene([walker], category=ObjectType.PEDESTRIAN, size_m=(0.6, 0.6, 1.75))
+    target = bev_semantic_map(scene, 35, np.zeros(3))[None]
+    now = bev_semantic_map(scene, 15, np.zeros(3))
+    drawn = np.stack([target, now[None]])  # the future drawn right, and drawn as at t0
+    counts = scene_counts(scene, np.array([35]), target, drawn, now, GRID, BevClass.PEDESTRIAN)
+    pixels = int((now == BevClass.PEDESTRIAN).sum())
+    assert pixels > 0 and counts["target_px"][0, 0] > 0
+    assert [KINDS[k] for k in counts["kind"][0]] == ["crossing"]
+    assert counts["hit_px"][:, 0, 0].tolist() == [counts["target_px"][0, 0], 0]
+    assert counts["false_px"].tolist() == [[0], [pixels]] == counts["left_px"].tolist()
+    vehicles = scene_counts(scene, np.array([35]), target, drawn, now, GRID)  # no vehicle here
+    assert vehicles["target_px"].shape == (1, 0)
 
 
 def test_the_script_pools_runs_and_keeps_the_families_asked_for(tmp_path, monkeypatch, capsys):
@@ -124,7 +147,7 @@ def test_the_script_pools_runs_and_keeps_the_families_asked_for(tmp_path, monkey
     from pathlib import Path
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
-    import vehicle_recall
+    import agent_recall
 
     def run(name: str, tokens: list[str], hits: float) -> Path:
         grouped = np.zeros((len(tokens), 1, len(KINDS), 4))
@@ -135,6 +158,8 @@ def test_the_script_pools_runs_and_keeps_the_families_asked_for(tmp_path, monkey
             kind=grouped,
             origin=np.zeros((len(tokens), 1, len(ORIGINS), 4)),
             false_px=np.zeros((len(tokens), 2, 1)),
+            left_px=np.zeros((len(tokens), 2, 1)),
+            label=np.asarray("vehicle"),
             times=np.array([2.0]),
             tokens=np.array(tokens),
         )
@@ -146,10 +171,10 @@ def test_the_script_pools_runs_and_keeps_the_families_asked_for(tmp_path, monkey
     ]
     index.write_text(json.dumps({"scenes": scenes}))
     paths = [run("r1", ["a", "b"], 4.0), run("r2", ["c"], 6.0)]
-    argv = ["vehicle_recall.py", "--pool", *map(str, paths), "--family", "merge"]
+    argv = ["agent_recall.py", "--pool", *map(str, paths), "--family", "merge"]
     outputs = ["--out", str(tmp_path / "o.json"), "--plot", str(tmp_path / "o.png")]
     monkeypatch.setattr(sys, "argv", [*argv, "--index", str(index), *outputs])
-    vehicle_recall.main()
+    agent_recall.main()
     out = capsys.readouterr().out
     assert out.startswith("2 scenes")  # a and c
     assert "| oncoming | 2 / 20 | 0.50 / 1.00 | -0.50 [-0.60, -0.40] |" in out
@@ -159,4 +184,4 @@ def test_the_script_pools_runs_and_keeps_the_families_asked_for(tmp_path, monkey
 
     monkeypatch.setattr(sys, "argv", [*argv[:-1], "cut_in", "--index", str(index)])
     with pytest.raises(SystemExit, match="none of the 3 scenes"):
-        vehicle_recall.main()
+        agent_recall.main()

@@ -1,19 +1,19 @@
-"""Which vehicles a WoTE checkpoint's imagined future drops: each logged vehicle's pixel recall in
-the decoded future of the selected proposal and in the analytic raster of the same proposal,
-grouped by how the vehicle moves and where it was at t0 (issue 13, item 3;
-:mod:`wote.experiments.vehicle_recall`).
+"""Which agents a WoTE checkpoint's imagined future drops: each logged vehicle's (``--class
+pedestrian``: pedestrian's) pixel recall in the decoded future of the selected proposal and in the
+analytic raster of the same proposal, grouped by how it moves and where it was at t0 (issue 13,
+item 3; :mod:`wote.experiments.agent_recall`).
 
-    python benchmarks/vehicle_recall.py --checkpoint OUT/best.ckpt --data runs/benchmark/data/val \\
-        --out recall.json [--set loss.bev_decode_tau=0.5]
-    python benchmarks/vehicle_recall.py --pool seed101.npz seed102.npz \\
+    python benchmarks/agent_recall.py --checkpoint OUT/best.ckpt --data runs/benchmark/data/val \\
+        --out recall.json [--class pedestrian] [--set loss.bev_decode_tau=0.5]
+    python benchmarks/agent_recall.py --pool seed101.npz seed102.npz \\
         [--family pedestrian --index seed101/index.json seed102/index.json]
 
 ``--out J.json`` also writes ``J.npz`` (the per-scene group counts, ``kind`` and ``origin``
-``(N, K, G, 4)``: vehicles, target pixels, learned hits, analytic hits; ``false_px (N, 2, K)``;
-``times``; ``tokens``), which ``--pool`` reads back to print several runs' scenes together. The
-interval of each difference is a 95 % percentile bootstrap over scenes. ``--family`` keeps the
-scenes of those families (read from the splits' ``index.json``: ``--index`` or
-``DATA/index.json``).
+``(N, K, G, 4)``: agents, target pixels, learned hits, analytic hits; ``false_px`` and
+``left_px`` ``(N, 2, K)``; ``label``; ``times``; ``tokens``), which ``--pool`` reads back to print
+several runs' scenes together. The interval of each difference is a 95 % percentile bootstrap
+over scenes. ``--family`` keeps the scenes of those families (read from the splits'
+``index.json``: ``--index`` or ``DATA/index.json``).
 """
 
 from __future__ import annotations
@@ -34,8 +34,8 @@ from wote.cli.common import add_checkpoint_set_arg
 from wote.core.io import write_bytes_atomic, write_json_atomic
 from wote.data.dataset import iter_scenes
 from wote.evaluation.learned import load_agent
-from wote.experiments.imagination import analytic_futures, proposals_and_logits, simulated_futures
-from wote.experiments.vehicle_recall import (
+from wote.experiments.agent_recall import (
+    CATEGORIES,
     KINDS,
     ORIGINS,
     group_counts,
@@ -43,16 +43,21 @@ from wote.experiments.vehicle_recall import (
     recall_difference,
     scene_counts,
 )
+from wote.experiments.imagination import analytic_futures, proposals_and_logits, simulated_futures
+from wote.features.bev import BevClass, bev_semantic_map
 from wote.model.losses import decode_bev
 from wote.training.config import future_times
 
 DRAWN = ("learned", "analytic")
 
 
-def measure(agent, scenes: list) -> dict[str, np.ndarray]:
-    """Group counts of the scenes (see the module docstring)."""
+PER_SCENE = ("kind", "origin", "false_px", "left_px", "tokens")
+
+
+def measure(agent, scenes: list, label: BevClass) -> dict[str, np.ndarray]:
+    """Group counts of the scenes for the agents of ``label`` (see the module docstring)."""
     times = future_times(agent.config)
-    grid = agent.config.data.targets.bev.grid
+    bev = agent.config.data.targets.bev
     counts, tokens = [], []
     for scene in tqdm(scenes, desc="scenes", unit="scene"):
         evaluated, logits, _, _ = proposals_and_logits(agent, scene, None)
@@ -60,26 +65,28 @@ def measure(agent, scenes: list) -> dict[str, np.ndarray]:
         learned = decode_bev(logits, agent.config.loss).cpu().numpy()[0]
         drawn = np.stack([learned, analytic_futures(scene, evaluated, agent)[0]])
         frames = scene.t0_index + np.round(np.asarray(times) / scene.dt_s).astype(int)
-        counts.append(scene_counts(scene, frames, target, drawn, grid))
+        now = bev_semantic_map(scene, config=bev)
+        counts.append(scene_counts(scene, frames, target, drawn, now, bev.grid, label))
         tokens.append(scene.token)
     return {
         "kind": group_counts(counts, "kind", len(KINDS)),
         "origin": group_counts(counts, "origin", len(ORIGINS)),
         "false_px": np.stack([c["false_px"] for c in counts]),
+        "left_px": np.stack([c["left_px"] for c in counts]),
+        "label": np.asarray(BevClass(label).name.lower()),
         "times": np.asarray(times, float),
         "tokens": np.asarray(tokens),
     }
 
 
 def table(grouped: np.ndarray, names: tuple[str, ...], times: np.ndarray, title: str) -> list[str]:
-    """Markdown rows: per group and time, vehicles, target pixels, both recalls and their
+    """Markdown rows: per group and time, agents, target pixels, both recalls and their
     difference with its interval."""
     r = recall(grouped)
     diff, low, high = recall_difference(grouped)
     sums = grouped.sum(axis=0)
     head = f"| {title} | " + " | ".join(
-        f"vehicles / px {t:g}s | learned / analytic {t:g}s | learned - analytic {t:g}s"
-        for t in times
+        f"agents / px {t:g}s | learned / analytic {t:g}s | learned - analytic {t:g}s" for t in times
     )
     lines = [head + " |", "|---" * (1 + 3 * len(times)) + "|"]
     for g, name in enumerate(names):
@@ -96,22 +103,23 @@ def table(grouped: np.ndarray, names: tuple[str, ...], times: np.ndarray, title:
 
 
 def report(result: dict[str, np.ndarray]) -> dict:
-    times = result["times"]
-    lines = [f"{len(result['tokens'])} scenes; vehicle pixel recall of the selected proposal"]
+    times, name = result["times"], str(result["label"])
+    lines = [f"{len(result['tokens'])} scenes; {name} pixel recall of the selected proposal"]
     lines += [*table(result["kind"], KINDS, times, "motion"), ""]
     lines += [*table(result["origin"], ORIGINS, times, "at t0"), ""]
-    false_px = result["false_px"].sum(axis=0)  # (2, K)
+    false_px, left_px = result["false_px"].sum(axis=0), result["left_px"].sum(axis=0)  # (2, K)
     target_px = result["kind"].sum(axis=0)[:, :, 1].sum(axis=1)  # (K,)
-    for d, name in enumerate(DRAWN):
+    for d, drawn in enumerate(DRAWN):
         cells = ", ".join(
             f"{t:g}s {false_px[d, k]:.0f} ({false_px[d, k] / max(target_px[k], 1):.2f} x the "
-            f"target's {target_px[k]:.0f})"
+            f"target's {target_px[k]:.0f}; {left_px[d, k]:.0f} where one was at t0)"
             for k, t in enumerate(times)
         )
-        lines.append(f"{name}: vehicle pixels where the target has none: {cells}")
+        lines.append(f"{drawn}: {name} pixels where the target has none: {cells}")
     print("\n".join(lines))
     r = {by: recall(result[by]) for by in ("kind", "origin")}
     return {
+        "class": name,
         "scenes": len(result["tokens"]),
         "times": times.tolist(),
         "recall": {
@@ -123,7 +131,8 @@ def report(result: dict[str, np.ndarray]) -> dict:
             }
             for by in r
         },
-        "false_px": {name: false_px[d].tolist() for d, name in enumerate(DRAWN)},
+        "false_px": {drawn: false_px[d].tolist() for d, drawn in enumerate(DRAWN)},
+        "left_px": {drawn: left_px[d].tolist() for d, drawn in enumerate(DRAWN)},
     }
 
 
@@ -138,8 +147,7 @@ def of_families(result: dict[str, np.ndarray], indexes: list[Path], keep: set[st
     rows = np.array([family[t] in keep for t in result["tokens"]], bool)
     if not rows.any():
         raise SystemExit(f"--family {sorted(keep)}: none of the {len(rows)} scenes")
-    per_scene = ("kind", "origin", "false_px", "tokens")
-    return {k: v[rows] if k in per_scene else v for k, v in result.items()}
+    return {k: v[rows] if k in PER_SCENE else v for k, v in result.items()}
 
 
 def plot(result: dict[str, np.ndarray], path: Path) -> None:
@@ -163,7 +171,7 @@ def plot(result: dict[str, np.ndarray], path: Path) -> None:
             ax.set_xticks(x, [n.replace("_", " ") for n in names], rotation=30, fontsize=7)
             ax.set(ylim=(0, 1.05), title=f"{t:g} s, by {'motion' if by == 'kind' else 't0 place'}")
             if k == 0:
-                ax.set_ylabel("vehicle pixel recall")
+                ax.set_ylabel(f"{result['label']} pixel recall")
             if row == 0 and k == 0:
                 ax.legend(fontsize=7)
     false_px = result["false_px"].sum(axis=0)  # (2, K)
@@ -173,8 +181,8 @@ def plot(result: dict[str, np.ndarray], path: Path) -> None:
         for k, t in enumerate(times)
     )
     fig.suptitle(
-        f"{len(result['tokens'])} scenes; vehicle pixels drawn where the target has none, "
-        f"x the target's, learned / analytic: {share}",
+        f"{len(result['tokens'])} scenes; {result['label']} pixels drawn where the target has "
+        f"none, x the target's, learned / analytic: {share}",
         fontsize=8,
     )
     fig.tight_layout()
@@ -199,6 +207,9 @@ def main() -> None:
     parser.add_argument("--index", type=Path, nargs="+", help="index.json of the splits read")
     parser.add_argument("--out", type=Path, help="write the numbers as JSON (and J.npz) here")
     parser.add_argument("--plot", type=Path, help="draw the recalls to this PNG")
+    parser.add_argument(
+        "--class", dest="label", choices=[c.name.lower() for c in CATEGORIES], default="vehicle"
+    )
     add_checkpoint_set_arg(parser)
     args = parser.parse_args()
     if args.pool:
@@ -207,21 +218,20 @@ def main() -> None:
             parser.error(f"--pool: no such file {missing}")
         runs = [np.load(p) for p in args.pool]
         for p, r in zip(args.pool, runs):
-            absent = {"kind", "origin", "false_px", "times", "tokens"} - set(r.files)
+            absent = {*PER_SCENE, "label", "times"} - set(r.files)
             if absent:
-                parser.error(
-                    f"--pool {p}: not a vehicle_recall.py --out file (no {sorted(absent)})"
-                )
-        if len({tuple(r["times"]) for r in runs}) != 1:
-            parser.error(f"--pool: the runs have other future times ({args.pool})")
-        result = {k: np.concatenate([r[k] for r in runs]) for k in ("kind", "origin", "false_px")}
-        result |= {"times": runs[0]["times"], "tokens": np.concatenate([r["tokens"] for r in runs])}
+                parser.error(f"--pool {p}: not an agent_recall.py --out file (no {sorted(absent)})")
+        if len({(tuple(r["times"]), str(r["label"])) for r in runs}) != 1:
+            parser.error(f"--pool: the runs have other future times or classes ({args.pool})")
+        result = {k: np.concatenate([r[k] for r in runs]) for k in PER_SCENE}
+        result |= {"times": runs[0]["times"], "label": runs[0]["label"]}
     elif args.checkpoint and args.data:
         torch.set_num_threads(1)
         agent = load_agent(args.checkpoint, overrides=tuple(args.set))
         scenes = [s for _, s, _, _ in iter_scenes(args.data)]
         with torch.no_grad():
-            result = measure(agent, scenes[: args.scenes] if args.scenes else scenes)
+            label = BevClass[args.label.upper()]
+            result = measure(agent, scenes[: args.scenes] if args.scenes else scenes, label)
     else:
         parser.error("give --checkpoint and --data, or --pool")
     if args.family:
