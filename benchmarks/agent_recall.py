@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import io
 import json
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +32,7 @@ from tqdm import tqdm
 from wote.cli.common import add_checkpoint_set_arg
 from wote.core.io import write_bytes_atomic, write_json_atomic
 from wote.data.dataset import iter_scenes
+from wote.evaluation.compare import scene_bootstrap
 from wote.evaluation.learned import load_agent
 from wote.experiments.agent_recall import (
     CATEGORIES,
@@ -102,13 +102,19 @@ def table(grouped: np.ndarray, names: tuple[str, ...], times: np.ndarray, title:
     return lines
 
 
+def false_pixels(result: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Summed over the scenes: each drawn map's pixels of the class where the target has none
+    ``(2, K)``, those of them where the class was at t0 ``(2, K)``, the target's pixels ``(K,)``."""
+    target_px = result["kind"].sum(axis=0)[:, :, 1].sum(axis=1)
+    return result["false_px"].sum(axis=0), result["left_px"].sum(axis=0), target_px
+
+
 def report(result: dict[str, np.ndarray]) -> dict:
     times, name = result["times"], str(result["label"])
     lines = [f"{len(result['tokens'])} scenes; {name} pixel recall of the selected proposal"]
     lines += [*table(result["kind"], KINDS, times, "motion"), ""]
     lines += [*table(result["origin"], ORIGINS, times, "at t0"), ""]
-    false_px, left_px = result["false_px"].sum(axis=0), result["left_px"].sum(axis=0)  # (2, K)
-    target_px = result["kind"].sum(axis=0)[:, :, 1].sum(axis=1)  # (K,)
+    false_px, left_px, target_px = false_pixels(result)
     for d, drawn in enumerate(DRAWN):
         cells = ", ".join(
             f"{t:g}s {false_px[d, k]:.0f} ({false_px[d, k] / max(target_px[k], 1):.2f} x the "
@@ -158,14 +164,11 @@ def plot(result: dict[str, np.ndarray], path: Path) -> None:
     FigureCanvasAgg(fig)
     for row, (by, names) in enumerate((("kind", KINDS), ("origin", ORIGINS))):
         r = recall(result[by])  # (K, G, M)
-        boot = bootstrap_recall(result[by])  # (B, K, G)
+        _, low, high = scene_bootstrap(lambda g: recall(g)[..., 0], result[by], 1000)  # (K, G)
         for k, t in enumerate(times):
             ax = fig.add_subplot(2, len(times), row * len(times) + k + 1)
             x = np.arange(len(names))
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)  # a group without pixels
-                low, high = np.nanpercentile(boot[:, k], [2.5, 97.5], axis=0)
-            err = np.nan_to_num([r[k, :, 0] - low, high - r[k, :, 0]])
+            err = np.nan_to_num([r[k, :, 0] - low[k], high[k] - r[k, :, 0]])
             ax.bar(x - 0.2, r[k, :, 0], 0.4, yerr=err, capsize=2, label="learned")
             ax.bar(x + 0.2, r[k, :, 1], 0.4, label="analytic")
             ax.set_xticks(x, [n.replace("_", " ") for n in names], rotation=30, fontsize=7)
@@ -174,8 +177,7 @@ def plot(result: dict[str, np.ndarray], path: Path) -> None:
                 ax.set_ylabel(f"{result['label']} pixel recall")
             if row == 0 and k == 0:
                 ax.legend(fontsize=7)
-    false_px = result["false_px"].sum(axis=0)  # (2, K)
-    target_px = result["kind"].sum(axis=0)[:, :, 1].sum(axis=1)  # (K,)
+    false_px, _, target_px = false_pixels(result)
     share = ", ".join(
         f"{t:g} s {false_px[0, k] / target_px[k]:.2f} / {false_px[1, k] / target_px[k]:.2f}"
         for k, t in enumerate(times)
@@ -189,12 +191,6 @@ def plot(result: dict[str, np.ndarray], path: Path) -> None:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=100)
     write_bytes_atomic(path, buf.getvalue())
-
-
-def bootstrap_recall(grouped: np.ndarray, samples: int = 1000, seed: int = 0) -> np.ndarray:
-    """``(B, K, G)`` the learned recall over scene resamples of ``group_counts`` output."""
-    rng, n = np.random.default_rng(seed), len(grouped)
-    return np.stack([recall(grouped[rng.integers(0, n, n)])[..., 0] for _ in range(samples)])
 
 
 def main() -> None:

@@ -36,7 +36,6 @@ from __future__ import annotations
 import argparse
 import io
 import json
-import warnings
 from dataclasses import replace
 from pathlib import Path
 
@@ -49,6 +48,7 @@ from tqdm import tqdm
 from wote.cli.common import add_checkpoint_set_arg
 from wote.core.io import write_bytes_atomic, write_json_atomic
 from wote.data.dataset import iter_scenes
+from wote.evaluation.compare import scene_bootstrap
 from wote.evaluation.learned import load_agent
 from wote.experiments.imagination import (
     CLASSES,
@@ -77,13 +77,11 @@ def paired_interval(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per-scene counts ``(N, 2, C, K)`` of two decisions -> pooled IoU difference a - b
     ``(C, K)`` and its percentile bootstrap interval over scenes (low, high)."""
-    idx = np.random.default_rng(seed).integers(0, len(a), (resamples, len(a)))
-    diff = pooled_iou(a[idx]) - pooled_iou(b[idx])  # (R, C, K)
-    tail = 100 * (1 - level) / 2
-    with warnings.catch_warnings():  # a class absent from the scenes: NaN, not a warning
-        warnings.simplefilter("ignore", RuntimeWarning)
-        low, high = np.nanpercentile(diff, [tail, 100 - tail], axis=0)
-    return pooled_iou(a) - pooled_iou(b), low, high
+
+    def difference(pair: np.ndarray) -> np.ndarray:  # (N, 2 decisions, 2, C, K)
+        return pooled_iou(pair[:, 0]) - pooled_iou(pair[:, 1])
+
+    return scene_bootstrap(difference, np.stack([a, b], axis=1), resamples, seed, level)
 
 
 def family_lines(

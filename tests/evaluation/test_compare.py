@@ -6,7 +6,12 @@ import numpy as np
 import pytest
 
 from wote.core.types import ValidationError
-from wote.evaluation.compare import paired_difference, pooled_difference, read_scene_scores
+from wote.evaluation.compare import (
+    paired_difference,
+    pooled_difference,
+    read_scene_scores,
+    scene_bootstrap,
+)
 
 
 def scores(values) -> dict[str, float]:
@@ -68,3 +73,20 @@ def test_pooled_difference_keeps_the_runs_apart():
     pooled = pooled_difference([first, second], ("a", "b"))
     assert pooled.num_scenes == 4 and pooled.mean == pytest.approx((0.5 + 0 - 1 + 0) / 4)
     assert (pooled.wins, pooled.losses) == (1, 1)
+
+
+def test_scene_bootstrap_of_a_pooled_ratio():
+    # per-scene (hits, pixels) of two classes; the second class is in no scene
+    counts = np.array([[[1.0, 2.0], [0, 0]], [[3.0, 4.0], [0, 0]], [[0.0, 4.0], [0, 0]]])
+
+    def ratio(c: np.ndarray) -> np.ndarray:
+        sums = c.sum(axis=0)
+        with np.errstate(invalid="ignore"):
+            return sums[:, 0] / sums[:, 1]
+
+    point, low, high = scene_bootstrap(ratio, counts, resamples=500, seed=1)
+    assert point[0] == 0.4 and np.isnan(point[1])  # pooled 4 / 10, not the mean of ratios
+    assert 0.0 <= low[0] < 0.4 < high[0] <= 0.75  # a resample of one scene gives 0 or 0.75
+    assert np.isnan(low[1]) and np.isnan(high[1])
+    again = scene_bootstrap(ratio, counts, resamples=500, seed=1)
+    assert all(np.array_equal(x, y, equal_nan=True) for x, y in zip(again, (point, low, high)))

@@ -5,12 +5,17 @@ hundred scenes leaves a mean with a standard error of 2-3 points. Both agents dr
 so the comparison is paired: the per-scene difference ``d = a - b`` and a bootstrap confidence
 interval of its mean (``scipy.stats.bootstrap``, BCa, seeded). ``wins`` / ``losses`` count scenes
 where ``a`` scored higher / lower.
+
+Some statistics are not means of per-scene values: an IoU or a recall pools pixels over the
+scenes (a ratio of sums). :func:`scene_bootstrap` resamples scenes and recomputes such a
+statistic on each resample (a percentile interval).
 """
 
 from __future__ import annotations
 
 import csv
-from collections.abc import Mapping, Sequence
+import warnings
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -111,3 +116,23 @@ def read_scene_scores(path: str | Path, metric: str = "pdms") -> dict[str, float
                 raise ValidationError(f"{path}: token {row['token']!r} has several rows")
             scores[row["token"]] = float(row[metric])
     return scores
+
+
+def scene_bootstrap(
+    statistic: Callable[[np.ndarray], np.ndarray],
+    counts: np.ndarray,
+    resamples: int = 10_000,
+    seed: int = 0,
+    level: float = 0.95,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``statistic`` of per-scene counts ``(N, ...)`` (pooled over the scenes it is given, e.g.
+    a ratio of summed pixels) and its ``level`` percentile bootstrap interval over scenes:
+    ``(point, low, high)``. Entries the statistic leaves NaN (a class absent) are ignored in
+    the percentiles, NaN where every resample has them."""
+    idx = np.random.default_rng(seed).integers(0, len(counts), (resamples, len(counts)))
+    boot = np.stack([statistic(counts[i]) for i in idx])
+    tail = 100 * (1 - level) / 2
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN entries
+        low, high = np.nanpercentile(boot, [tail, 100 - tail], axis=0)
+    return statistic(counts), low, high

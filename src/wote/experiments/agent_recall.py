@@ -25,13 +25,12 @@ Shape letters: A agents of the class, M drawn maps, K future times, H/W the targ
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 
-from wote.core.geometry import points_to_local, wrap_angle
+from wote.core.geometry import points_to_local, vectors_to_local, wrap_angle
 from wote.core.raster import Grid, box_pixels
 from wote.core.types import ObjectType, Scene
+from wote.evaluation.compare import scene_bootstrap
 from wote.features.bev import BevClass
 from wote.sensors.common import ego_pose, object_boxes
 
@@ -54,7 +53,7 @@ def motion_kinds(
     heads along +x)."""
     step = np.asarray(xy1_m, float) - np.asarray(xy0_m, float)
     h0 = np.asarray(heading0_rad, float)
-    lateral = np.abs(-np.sin(h0) * step[:, 0] + np.cos(h0) * step[:, 1])
+    lateral = np.abs(vectors_to_local(h0, step)[:, 1])  # sideways in its own t0 frame
     turn = np.abs(wrap_angle(np.asarray(heading1_rad, float) - h0))
     against = np.abs(wrap_angle(h0))
     kind = np.where(against > np.deg2rad(135.0), 4, np.where(against > np.deg2rad(45.0), 3, 1))
@@ -173,10 +172,4 @@ def recall_difference(
         r = recall(part)
         return r[..., a] - r[..., b]
 
-    rng = np.random.default_rng(seed)
-    n = len(grouped)
-    boot = np.stack([diff(grouped[rng.integers(0, n, n)]) for _ in range(samples)])
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # a group empty in every resample
-        low, high = np.nanpercentile(boot, [2.5, 97.5], axis=0)
-    return diff(grouped), low, high
+    return scene_bootstrap(diff, grouped, samples, seed)
